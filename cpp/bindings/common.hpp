@@ -93,6 +93,7 @@ inline py::array mat_to_array(const cv::Mat& m) {
 }
 
 void bind_hand_model(py::module_& m);
+void bind_projection(py::module_& m);
 void bind_image_cues(py::module_& m);
 void bind_likelihood(py::module_& m);
 void bind_feasible_space(py::module_& m);

@@ -13,6 +13,7 @@ PYBIND11_MODULE(_core, m) {
   // std::invalid_argument -> ValueError is pybind11's default; out_of_range ->
   // IndexError; anything else derived from std::exception -> RuntimeError.
   bind_hand_model(m);
+  bind_projection(m);
   bind_image_cues(m);
   bind_likelihood(m);
   bind_feasible_space(m);

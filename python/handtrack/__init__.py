@@ -4,7 +4,38 @@ A Monte Carlo Nelder-Mead simplex tracker (Lin, Wu & Huang) with a C++ core.
 """
 
 from . import _core
+from .calibration import FitResult, fit_to_keypoints
+from .model import (
+    DOF_LOWER,
+    DOF_NAMES,
+    DOF_UPPER,
+    KEYPOINT_NAMES,
+    STATE_DIM,
+    Camera,
+    HandModel,
+    HandShape,
+    ProjectionConfig,
+    Projector,
+    rest_state,
+)
 
 __version__ = "0.1.0"
 
-__all__ = ["_core", "__version__"]
+__all__ = [
+    "_core",
+    "__version__",
+    # hand model, camera, projection, calibration
+    "Camera",
+    "DOF_LOWER",
+    "DOF_NAMES",
+    "DOF_UPPER",
+    "FitResult",
+    "HandModel",
+    "HandShape",
+    "KEYPOINT_NAMES",
+    "ProjectionConfig",
+    "Projector",
+    "STATE_DIM",
+    "fit_to_keypoints",
+    "rest_state",
+]

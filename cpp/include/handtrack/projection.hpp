@@ -1,0 +1,91 @@
+// Projection of the hand model into the image: the outline of every solid
+// as a convex polygon, K edge samples with outward normals and
+// self-occlusion, and the model silhouette as row spans.
+//
+// Why convex hulls: a frustum is the convex hull of its two cap discs, and a
+// perspective projection maps the hull of points in front of the camera to
+// the hull of their images, so the exact outline of a solid is the 2-D
+// convex hull of its projected cap circles (or slab corners). Sampling each
+// cap circle at `circle_points` points makes the polygon exact at those
+// points; the lateral tangent points are sampled exactly (the circle basis
+// is aligned with the viewing ray).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "handtrack/camera.hpp"
+#include "handtrack/hand_model.hpp"
+#include "handtrack/samples.hpp"
+
+namespace handtrack {
+
+struct ProjectionConfig {
+  int num_samples = 200;    // K: edge samples over the whole hand
+  int circle_points = 16;   // points per cap circle (4..64)
+  double near_mm = 10.0;    // solids with any point closer than this are dropped
+  double occlusion_tolerance_mm = 0.5;  // a solid must be this much nearer to hide a sample
+  void validate() const;
+};
+
+constexpr int kMaxOutlineVertices = 2 * 64;
+
+// The projected outline of one solid: a convex polygon, counter-clockwise in
+// pixel coordinates (positive shoelace area), with the depth of the 3-D
+// point behind each vertex and which cap it came from.
+struct Outline {
+  int size = 0;  // 0: solid not projected (behind the near plane)
+  std::array<Eigen::Vector2d, kMaxOutlineVertices> px;
+  std::array<double, kMaxOutlineVertices> depth_mm;
+  std::array<int8_t, kMaxOutlineVertices> cap;  // 0 proximal, 1 distal, -1 slab corner
+  double x_min = 0, x_max = 0, y_min = 0, y_max = 0;  // bounding box (px)
+  double perimeter_px = 0;
+};
+
+// Everything projection produces for one state. Reused across calls: after
+// the first call nothing is allocated.
+struct ProjectedHand {
+  HandPose pose;
+  std::array<Outline, kNumSolids> outlines;
+  EdgeSamples samples;    // K samples, solid-major
+  Silhouette silhouette;  // clipped to the image
+  int num_visible = 0;
+  // Scratch for the silhouette: per row, each solid's interval and extents.
+  std::vector<int> row_intervals;
+  std::vector<double> row_lo, row_hi;
+};
+
+class Projector {
+ public:
+  Projector(const HandModel& model, const Camera& camera, const ProjectionConfig& config = {});
+
+  const HandModel& model() const { return model_; }
+  const Camera& camera() const { return camera_; }
+  const ProjectionConfig& config() const { return config_; }
+  // Edge samples allotted to each solid (sums to config.num_samples).
+  const std::array<int, kNumSolids>& samples_per_solid() const { return samples_per_solid_; }
+
+  // Forward kinematics + outlines + edge samples + occlusion + silhouette.
+  void project(const double* state, ProjectedHand& out) const;
+  // The same steps one at a time, for callers that move only some solids.
+  void compute_outlines(ProjectedHand& out) const;
+  void compute_edge_samples(ProjectedHand& out) const;
+  void compute_silhouette(ProjectedHand& out) const;
+
+  // Fill `mask` (uint8, `rows` x `cols`, row stride `stride`) with 1 inside the
+  // silhouette, 0 elsewhere; the mask covers the image region whose top-left
+  // pixel is (x0, y0).
+  static void rasterise(const Silhouette& silhouette, uint8_t* mask, int x0, int y0, int cols,
+                        int rows, int stride);
+
+ private:
+  HandModel model_;
+  Camera camera_;
+  ProjectionConfig config_;
+  std::array<int, kNumSolids> samples_per_solid_{};
+  std::vector<double> cos_, sin_;
+};
+
+}  // namespace handtrack
