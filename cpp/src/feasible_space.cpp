@@ -1,0 +1,252 @@
+#include "handtrack/feasible_space.hpp"
+
+#include <omp.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <flann/flann.hpp>
+#include <limits>
+#include <stdexcept>
+#include <vector>
+
+#include "handtrack/error.hpp"
+
+namespace handtrack {
+
+namespace {
+
+using Distance = flann::L2<double>;  // squared Euclidean distances
+using Index = flann::NNIndex<Distance>;
+
+constexpr char kMagic[8] = {'H', 'T', 'F', 'S', 'P', 'C', '0', '1'};
+
+flann::IndexParams to_flann(const FeasibleIndexParams& p) {
+  if (p.type == FeasibleIndexParams::Type::kKdTreeSingleExact)
+    return flann::KDTreeSingleIndexParams(p.leaf_max_size, /*reorder=*/true);
+  return flann::KDTreeIndexParams(p.trees);
+}
+
+void check_params(const FeasibleIndexParams& p) {
+  if (p.type == FeasibleIndexParams::Type::kRandomizedKdTrees) {
+    require(p.trees >= 1, "trees", "at least 1", std::to_string(p.trees));
+    require(p.checks >= 1, "checks", "at least 1", std::to_string(p.checks));
+  } else {
+    require(p.leaf_max_size >= 1, "leaf_max_size", "at least 1", std::to_string(p.leaf_max_size));
+  }
+}
+
+void require_finite_row(const double* x, int n, const char* name) {
+  for (int j = 0; j < n; ++j)
+    if (!std::isfinite(x[j]))
+      throw_invalid(std::string(name) + ": expected finite values, got NaN or inf at entry " +
+                    std::to_string(j));
+}
+
+}  // namespace
+
+struct FeasibleSpace::Impl {
+  int dim = 0;
+  std::ptrdiff_t size = 0;
+  FeasibleIndexParams params;
+  std::vector<double> data;  // (size, dim) row-major; FLANN points into it
+  std::unique_ptr<Index> index;
+  flann::SearchParams search;
+
+  Impl(std::vector<double> samples, std::ptrdiff_t n, int d, const FeasibleIndexParams& p)
+      : dim(d), size(n), params(p), data(std::move(samples)) {
+    flann::Matrix<double> m(data.data(), size_t(size), size_t(dim));
+    if (p.type == FeasibleIndexParams::Type::kKdTreeSingleExact)
+      index = std::make_unique<flann::KDTreeSingleIndex<Distance>>(m, to_flann(p));
+    else
+      index = std::make_unique<flann::KDTreeIndex<Distance>>(m, to_flann(p));
+    // The single tree ignores `checks` and always searches exactly; the forest
+    // stops after `checks` leaves.
+    search = flann::SearchParams(p.type == FeasibleIndexParams::Type::kKdTreeSingleExact
+                                     ? flann::FLANN_CHECKS_UNLIMITED
+                                     : p.checks);
+    search.cores = 1;  // parallelism is ours (knn_batch), never FLANN's
+  }
+};
+
+FeasibleSpace::FeasibleSpace(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
+
+FeasibleSpace::FeasibleSpace(const ConstRowMatrixRef& samples_rad,
+                             const FeasibleIndexParams& params) {
+  check_params(params);
+  require(samples_rad.rows() >= 1, "samples", "at least one sample (N >= 1)",
+          "N = " + std::to_string(samples_rad.rows()));
+  require(samples_rad.cols() >= 1, "samples", "at least one column",
+          std::to_string(samples_rad.cols()));
+  require(samples_rad.rows() < std::numeric_limits<int>::max(), "samples", "fewer than 2^31 rows",
+          std::to_string(samples_rad.rows()));
+  const std::ptrdiff_t n = samples_rad.rows();
+  const int d = int(samples_rad.cols());
+  std::vector<double> data(size_t(n) * size_t(d));
+  for (std::ptrdiff_t i = 0; i < n; ++i) {
+    for (int j = 0; j < d; ++j) {
+      const double v = samples_rad(i, j);
+      if (!std::isfinite(v))
+        throw_invalid("samples: expected finite values, got NaN or inf at row " +
+                      std::to_string(i) + ", column " + std::to_string(j));
+      data[size_t(i) * size_t(d) + size_t(j)] = v;
+    }
+  }
+  auto impl = std::make_shared<Impl>(std::move(data), n, d, params);
+  impl->index->buildIndex();
+  impl_ = std::move(impl);
+}
+
+int FeasibleSpace::dim() const { return impl_->dim; }
+std::ptrdiff_t FeasibleSpace::size() const { return impl_->size; }
+const FeasibleIndexParams& FeasibleSpace::params() const { return impl_->params; }
+
+const double* FeasibleSpace::sample(std::ptrdiff_t i) const {
+  if (i < 0 || i >= impl_->size)
+    throw std::out_of_range("sample: expected an index in [0, " + std::to_string(impl_->size) +
+                            "), got " + std::to_string(i));
+  return impl_->data.data() + size_t(i) * size_t(impl_->dim);
+}
+
+Eigen::Map<const RowMatrixXd> FeasibleSpace::samples() const {
+  return {impl_->data.data(), impl_->size, impl_->dim};
+}
+
+std::ptrdiff_t FeasibleSpace::nearest(const double* theta, double* dist2) const {
+  std::ptrdiff_t i = 0;
+  double d2 = 0.0;
+  knn(theta, 1, &i, &d2);
+  if (dist2) *dist2 = d2;
+  return i;
+}
+
+void FeasibleSpace::knn(const double* theta, int k, std::ptrdiff_t* indices, double* dist2) const {
+  require(k >= 1 && k <= impl_->size, "k", "1 <= k <= " + std::to_string(impl_->size),
+          std::to_string(k));
+  require_finite_row(theta, impl_->dim, "theta");
+  // Small k (the NM inner loop asks k = 1) stays off the heap.
+  constexpr int kStack = 32;
+  size_t idx_stack[kStack];
+  double d_stack[kStack];
+  std::vector<size_t> idx_heap;
+  std::vector<double> d_heap;
+  size_t* idx = idx_stack;
+  double* d = d_stack;
+  if (k > kStack) {
+    idx_heap.resize(size_t(k));
+    d_heap.resize(size_t(k));
+    idx = idx_heap.data();
+    d = d_heap.data();
+  }
+  flann::KNNSimpleResultSet<double> result(static_cast<size_t>(k));
+  impl_->index->findNeighbors(result, theta, impl_->search);
+  result.copy(idx, d, size_t(k), /*sorted=*/true);
+  for (int j = 0; j < k; ++j) {
+    indices[j] = std::ptrdiff_t(idx[j]);
+    if (dist2) dist2[j] = d[j];
+  }
+}
+
+void FeasibleSpace::knn_batch(const ConstRowMatrixRef& queries, int k,
+                              Eigen::Ref<RowMatrixXi> indices, Eigen::Ref<RowMatrixXd> dist2,
+                              int num_threads) const {
+  require(queries.cols() == impl_->dim, "queries", "(M, " + std::to_string(impl_->dim) + ")",
+          "(" + std::to_string(queries.rows()) + ", " + std::to_string(queries.cols()) + ")");
+  require(k >= 1 && k <= impl_->size, "k", "1 <= k <= " + std::to_string(impl_->size),
+          std::to_string(k));
+  require(indices.rows() == queries.rows() && indices.cols() == k, "indices",
+          "(M, k) matching queries", "a different shape");
+  require(dist2.rows() == queries.rows() && dist2.cols() == k, "dist2", "(M, k) matching queries",
+          "a different shape");
+  const std::ptrdiff_t m = queries.rows();
+  // Row i starts at queries.data() + i * outerStride() (inner stride is 1).
+  const auto row = [&](std::ptrdiff_t i) { return queries.data() + i * queries.outerStride(); };
+  for (std::ptrdiff_t i = 0; i < m; ++i) require_finite_row(row(i), impl_->dim, "queries");
+  const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
+#pragma omp parallel num_threads(threads)
+  {
+    std::vector<std::ptrdiff_t> idx(static_cast<size_t>(k));
+    std::vector<double> d(static_cast<size_t>(k));
+#pragma omp for schedule(static)
+    for (std::ptrdiff_t i = 0; i < m; ++i) {
+      knn(row(i), k, idx.data(), d.data());
+      for (int j = 0; j < k; ++j) {
+        indices(i, j) = int(idx[size_t(j)]);
+        dist2(i, j) = d[size_t(j)];
+      }
+    }
+  }
+}
+
+namespace {
+struct FileCloser {
+  void operator()(FILE* f) const {
+    if (f) std::fclose(f);
+  }
+};
+using File = std::unique_ptr<FILE, FileCloser>;
+
+template <typename T>
+void write_pod(FILE* f, const T& v, const std::string& path) {
+  if (std::fwrite(&v, sizeof(T), 1, f) != 1) throw std::runtime_error("save: cannot write " + path);
+}
+template <typename T>
+T read_pod(FILE* f, const std::string& path) {
+  T v{};
+  if (std::fread(&v, sizeof(T), 1, f) != 1)
+    throw std::invalid_argument("load: " + path + " is truncated or not a FeasibleSpace file");
+  return v;
+}
+}  // namespace
+
+void FeasibleSpace::save(const std::string& path) const {
+  File f(std::fopen(path.c_str(), "wb"));
+  if (!f) throw std::runtime_error("save: cannot open " + path + " for writing");
+  const Impl& m = *impl_;
+  if (std::fwrite(kMagic, 1, sizeof(kMagic), f.get()) != sizeof(kMagic))
+    throw std::runtime_error("save: cannot write " + path);
+  write_pod(f.get(), std::int64_t(m.size), path);
+  write_pod(f.get(), std::int32_t(m.dim), path);
+  write_pod(f.get(), std::int32_t(m.params.type), path);
+  write_pod(f.get(), std::int32_t(m.params.trees), path);
+  write_pod(f.get(), std::int32_t(m.params.checks), path);
+  write_pod(f.get(), std::int32_t(m.params.leaf_max_size), path);
+  if (std::fwrite(m.data.data(), sizeof(double), m.data.size(), f.get()) != m.data.size())
+    throw std::runtime_error("save: cannot write " + path);
+  // FLANN's serialisation of the trees (the dataset itself is not repeated).
+  m.index->saveIndex(f.get());
+  if (std::fflush(f.get()) != 0) throw std::runtime_error("save: cannot write " + path);
+}
+
+FeasibleSpace FeasibleSpace::load(const std::string& path) {
+  File f(std::fopen(path.c_str(), "rb"));
+  if (!f) throw std::invalid_argument("load: cannot open " + path);
+  char magic[sizeof(kMagic)];
+  if (std::fread(magic, 1, sizeof(magic), f.get()) != sizeof(magic) ||
+      std::memcmp(magic, kMagic, sizeof(kMagic)) != 0)
+    throw std::invalid_argument("load: " + path + " is not a FeasibleSpace file (bad signature)");
+  const auto n = read_pod<std::int64_t>(f.get(), path);
+  const auto d = read_pod<std::int32_t>(f.get(), path);
+  FeasibleIndexParams p;
+  const auto type = read_pod<std::int32_t>(f.get(), path);
+  p.trees = read_pod<std::int32_t>(f.get(), path);
+  p.checks = read_pod<std::int32_t>(f.get(), path);
+  p.leaf_max_size = read_pod<std::int32_t>(f.get(), path);
+  if (n < 1 || d < 1 || (type != 0 && type != 1))
+    throw std::invalid_argument("load: " + path + " has a corrupt header");
+  p.type = FeasibleIndexParams::Type(type);
+  check_params(p);
+  std::vector<double> data(size_t(n) * size_t(d));
+  if (std::fread(data.data(), sizeof(double), data.size(), f.get()) != data.size())
+    throw std::invalid_argument("load: " + path + " is truncated");
+  auto impl = std::make_shared<Impl>(std::move(data), std::ptrdiff_t(n), int(d), p);
+  try {
+    impl->index->loadIndex(f.get());
+  } catch (const std::exception& e) {
+    throw std::invalid_argument("load: " + path + ": corrupt index (" + e.what() + ")");
+  }
+  return FeasibleSpace(std::shared_ptr<const Impl>(std::move(impl)));
+}
+
+}  // namespace handtrack

@@ -1,0 +1,175 @@
+// FeasibleSpace against brute-force nearest neighbours, batched = single,
+// save/load round trips, and argument checks.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "handtrack/feasible_space.hpp"
+
+namespace handtrack {
+namespace {
+
+RowMatrixXd random_samples(int n, int d, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g(0.0, 0.5);
+  RowMatrixXd s(n, d);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < d; ++j) s(i, j) = g(rng);
+  return s;
+}
+
+// Indices of all samples sorted by distance to q (brute force).
+std::vector<std::ptrdiff_t> brute_order(const RowMatrixXd& s, const double* q) {
+  std::vector<std::pair<double, std::ptrdiff_t>> d;
+  for (Eigen::Index i = 0; i < s.rows(); ++i) {
+    double acc = 0.0;
+    for (Eigen::Index j = 0; j < s.cols(); ++j) acc += (s(i, j) - q[j]) * (s(i, j) - q[j]);
+    d.emplace_back(acc, i);
+  }
+  std::sort(d.begin(), d.end());
+  std::vector<std::ptrdiff_t> out;
+  for (const auto& p : d) out.push_back(p.second);
+  return out;
+}
+
+std::string temp_path(const std::string& name) {
+  return testing::TempDir() + "/handtrack_" + name + "_" +
+         std::to_string(::testing::UnitTest::GetInstance()->random_seed()) + ".bin";
+}
+
+TEST(FeasibleSpace, SingleTreeIsExactAgainstBruteForce) {
+  const RowMatrixXd s = random_samples(3000, 20, 1);
+  const RowMatrixXd q = random_samples(200, 20, 2);
+  FeasibleSpace fs(s);
+  EXPECT_EQ(fs.size(), 3000);
+  EXPECT_EQ(fs.dim(), 20);
+  for (Eigen::Index i = 0; i < q.rows(); ++i) {
+    const auto order = brute_order(s, q.row(i).data());
+    double d2 = -1.0;
+    EXPECT_EQ(fs.nearest(q.row(i).data(), &d2), order[0]);
+    EXPECT_NEAR(d2, (s.row(order[0]) - q.row(i)).squaredNorm(), 1e-12);
+    std::ptrdiff_t idx[5];
+    double dd[5];
+    fs.knn(q.row(i).data(), 5, idx, dd);
+    for (int k = 0; k < 5; ++k) EXPECT_EQ(idx[k], order[size_t(k)]) << "query " << i << " k " << k;
+    for (int k = 1; k < 5; ++k) EXPECT_LE(dd[k - 1], dd[k]);
+  }
+}
+
+TEST(FeasibleSpace, SampleQueryReturnsItself) {
+  const RowMatrixXd s = random_samples(500, 20, 3);
+  FeasibleSpace fs(s);
+  for (Eigen::Index i = 0; i < s.rows(); ++i) {
+    double d2 = -1.0;
+    ASSERT_EQ(fs.nearest(s.row(i).data(), &d2), i);
+    EXPECT_EQ(d2, 0.0);
+    EXPECT_EQ(fs.sample(i)[7], s(i, 7));
+  }
+}
+
+TEST(FeasibleSpace, RandomizedTreesRecallGrowsWithChecks) {
+  const RowMatrixXd s = random_samples(5000, 20, 4);
+  const RowMatrixXd q = random_samples(300, 20, 5);
+  FeasibleSpace exact(s);
+  FeasibleSpace few(s, FeasibleIndexParams::randomized(4, 16));
+  FeasibleSpace many(s, FeasibleIndexParams::randomized(4, 5000));  // checks = N: exhaustive
+  int hit_few = 0, hit_many = 0;
+  for (Eigen::Index i = 0; i < q.rows(); ++i) {
+    const auto truth = exact.nearest(q.row(i).data());
+    hit_few += few.nearest(q.row(i).data()) == truth;
+    hit_many += many.nearest(q.row(i).data()) == truth;
+  }
+  EXPECT_EQ(hit_many, q.rows());
+  EXPECT_LT(hit_few, hit_many);  // a 16-leaf budget is approximate on 20-D Gaussian data
+}
+
+TEST(FeasibleSpace, BatchEqualsSingleForAnyThreadCount) {
+  const RowMatrixXd s = random_samples(2000, 20, 6);
+  const RowMatrixXd q = random_samples(257, 20, 7);
+  for (const auto& p :
+       {FeasibleIndexParams::single_exact(), FeasibleIndexParams::randomized(4, 64)}) {
+    FeasibleSpace fs(s, p);
+    for (int threads : {1, 2, 3}) {
+      RowMatrixXi idx(q.rows(), 3);
+      RowMatrixXd d2(q.rows(), 3);
+      fs.knn_batch(q, 3, idx, d2, threads);
+      for (Eigen::Index i = 0; i < q.rows(); ++i) {
+        std::ptrdiff_t one[3];
+        double dd[3];
+        fs.knn(q.row(i).data(), 3, one, dd);
+        for (int k = 0; k < 3; ++k) {
+          ASSERT_EQ(idx(i, k), one[k]);
+          ASSERT_EQ(d2(i, k), dd[k]);
+        }
+      }
+    }
+  }
+}
+
+TEST(FeasibleSpace, SaveLoadRoundTripKeepsAnswers) {
+  const RowMatrixXd s = random_samples(3000, 20, 8);
+  const RowMatrixXd q = random_samples(300, 20, 9);
+  for (const auto& p :
+       {FeasibleIndexParams::single_exact(), FeasibleIndexParams::randomized(2, 8)}) {
+    FeasibleSpace fs(s, p);
+    const std::string path = temp_path(
+        p.type == FeasibleIndexParams::Type::kKdTreeSingleExact ? "single" : "randomized");
+    fs.save(path);
+    const FeasibleSpace back = FeasibleSpace::load(path);
+    std::remove(path.c_str());
+    EXPECT_EQ(back.size(), fs.size());
+    EXPECT_EQ(back.dim(), fs.dim());
+    EXPECT_EQ(back.params().type, p.type);
+    EXPECT_EQ(back.params().checks, p.checks);
+    EXPECT_TRUE(back.samples() == fs.samples());
+    // The randomized forest with an 8-leaf budget is approximate; identical
+    // answers show the very same forest came back.
+    for (Eigen::Index i = 0; i < q.rows(); ++i)
+      ASSERT_EQ(back.nearest(q.row(i).data()), fs.nearest(q.row(i).data())) << "query " << i;
+  }
+}
+
+TEST(FeasibleSpace, BadInputThrows) {
+  RowMatrixXd empty(0, 20);
+  EXPECT_THROW(FeasibleSpace{empty}, std::invalid_argument);
+  RowMatrixXd nan = random_samples(10, 20, 10);
+  nan(3, 4) = std::numeric_limits<double>::quiet_NaN();
+  try {
+    FeasibleSpace fs(nan);
+    FAIL() << "expected an exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("row 3"), std::string::npos) << e.what();
+  }
+  FeasibleSpace fs(random_samples(10, 20, 11));
+  double q[20] = {0};
+  q[5] = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(fs.nearest(q), std::invalid_argument);
+  q[5] = 0.0;
+  std::ptrdiff_t idx[11];
+  double d2[11];
+  EXPECT_THROW(fs.knn(q, 0, idx, d2), std::invalid_argument);
+  EXPECT_THROW(fs.knn(q, 11, idx, d2), std::invalid_argument);
+  EXPECT_THROW(fs.sample(10), std::out_of_range);
+  RowMatrixXd wrong = random_samples(4, 19, 12);
+  RowMatrixXi i4(4, 1);
+  RowMatrixXd d4(4, 1);
+  EXPECT_THROW(fs.knn_batch(wrong, 1, i4, d4), std::invalid_argument);
+  EXPECT_THROW(FeasibleSpace(random_samples(10, 20, 13), FeasibleIndexParams::randomized(0, 8)),
+               std::invalid_argument);
+  const std::string path = temp_path("garbage");
+  {
+    std::ofstream f(path, std::ios::binary);
+    f << "not an index";
+  }
+  EXPECT_THROW(FeasibleSpace::load(path), std::invalid_argument);
+  std::remove(path.c_str());
+  EXPECT_THROW(FeasibleSpace::load(path + ".missing"), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace handtrack
