@@ -1,0 +1,147 @@
+// The observation model of Sec. 5: an edge term per projected edge sample and
+// a silhouette term from the XOR of observed foreground and model silhouette,
+// combined in log space (Eq. 5). The kernels read a prepared Observation and
+// a prepared LikelihoodModel, never allocate, never throw, and are safe to
+// call from many threads at once.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <opencv2/core.hpp>
+
+#include "handtrack/image_cues.hpp"
+#include "handtrack/samples.hpp"
+
+namespace handtrack {
+
+constexpr int kMaxSearchPx = 64;  // largest search half-window W
+
+// All parameters of the likelihood. Defaults: σ_e, q, λ give an edge found
+// exactly on a sample a log-weight of log(1 + 39.9) ≈ 3.7; σ_s puts an XOR
+// of half the observed foreground area at -200, the same order as the edge
+// term of K ≈ 200 samples, so neither term swamps the other.
+struct LikelihoodConfig {
+  // Sec. 5 edge term: p_k = 1 + 1/(√(2π) σ_e q λ) Σ_m exp(-(z_m - x_k)² / 2σ_e²).
+  double sigma_e_px = 2.0;      // σ_e, edge localisation noise along the normal
+  double q = 0.1;               // probability that the true edge is not detected
+  double lambda_per_px = 0.05;  // λ, density of clutter edges along the normal
+  int search_px = 10;           // W: search x_k + s n_k for integer s in [-W, W]
+  // If set, an edge pixel counts only where the image gradient is parallel to
+  // the sample normal within the tolerance (either sign: the contrast of a
+  // hand against its background can go either way).
+  bool orientation_gating = false;
+  double orientation_tolerance_rad = 0.5235987755982988;  // 30°
+
+  // Sec. 5 silhouette term: log p_s = -(A / σ_s)² / 2 with A the XOR area.
+  // silhouette_relative: A = A_xor / max(|F|, silhouette_min_area_px), the
+  // XOR as a fraction of the observed foreground area |F| — a per-frame
+  // constant, so within a frame this is exactly the paper's form with
+  // σ_s' = σ_s |F| px, while σ_s stays meaningful across hand sizes.
+  // (Dividing by the model's area instead would reward larger hypotheses.)
+  // Otherwise A = A_xor in pixels and σ_s is in pixels.
+  double sigma_s = 0.025;
+  bool silhouette_relative = true;
+  double silhouette_min_area_px = 100.0;
+
+  // log p = edge_weight Σ_k log p_k + silhouette_weight log p_s (1, 1 = Eq. 5).
+  double edge_weight = 1.0;
+  double silhouette_weight = 1.0;
+};
+
+// Throws std::invalid_argument naming the bad field.
+void validate(const LikelihoodConfig& config);
+
+// A LikelihoodConfig with its per-call constants precomputed (the Gaussian
+// weight of every integer search step, the gating cosine). Build it once per
+// configuration and pass it to the kernels.
+class LikelihoodModel {
+ public:
+  explicit LikelihoodModel(const LikelihoodConfig& config);  // validates
+
+  const LikelihoodConfig& config() const { return config_; }
+  // C exp(-s² / 2σ_e²) with C = 1/(√(2π) σ_e q λ), at index s + W.
+  const double* step_weights() const { return weights_.data(); }
+  double cos_tolerance() const { return cos_tolerance_; }
+
+ private:
+  LikelihoodConfig config_;
+  std::array<double, 2 * kMaxSearchPx + 1> weights_{};
+  double cos_tolerance_ = 0.0;
+};
+
+// The two terms of one evaluation, for diagnostics.
+struct LikelihoodParts {
+  double edge_log = 0.0;        // Σ_k log p_k over visible samples (unweighted)
+  double silhouette_log = 0.0;  // log p_s (unweighted)
+  int64_t xor_px = 0;           // A_xor
+  int64_t model_area_px = 0;    // |M|
+  int visible_samples = 0;
+  double log_likelihood = 0.0;  // edge_weight edge_log + silhouette_weight silhouette_log
+  double objective() const { return -log_likelihood; }  // f(x) of Eq. 5 in log space
+};
+
+// ---- Edge term (Sec. 5) ----
+//
+// For each visible sample, the pixels round(x_k + s n_k), s = -W..W (nearest
+// pixel, n_k as given — unit length expected), are looked up in the edge map;
+// an edge pixel found at step s contributes C exp(-s² / 2σ_e²): the distance
+// z_m - x_k is measured along the normal, as the paper's 1-D search implies.
+// Diagonal normals can visit one pixel at two consecutive steps; it then
+// counts twice, as a sampled line integral would. Pixels outside the image
+// hold no edge, so a sample whose search line misses the image has p_k = 1
+// (log 0) — "no edge found", neutral. Non-finite positions are treated alike.
+// Hidden samples (visible == false) are skipped.
+
+// Σ_k log p_k over the visible samples.
+double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, int count,
+                           const LikelihoodModel& model) noexcept;
+// log p_k of every sample (0 for hidden ones) into out[0..count).
+void edge_log_terms(const Observation& obs, const EdgeSample* samples, int count,
+                    const LikelihoodModel& model, double* out) noexcept;
+
+// ---- Silhouette term (Sec. 5) ----
+
+// Σ (x_end - x_begin): |M| for a valid silhouette.
+int64_t silhouette_area(const RowSpan* spans, int count) noexcept;
+// |F xor M| = |F| + |M| - 2 |F ∩ M|, |F ∩ M| from the foreground's per-row
+// prefix sums: O(1) per span. Spans are clipped to the image here as well
+// (the contract already requires it); they must not overlap.
+int64_t xor_count(const Observation& obs, const RowSpan* spans, int count) noexcept;
+// log p_s = -(A / σ_s)² / 2 for a given XOR area (see LikelihoodConfig).
+double silhouette_log_from_xor(const Observation& obs, int64_t xor_px,
+                               const LikelihoodModel& model) noexcept;
+double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, int count,
+                                 const LikelihoodModel& model) noexcept;
+
+// ---- Both (Eq. 5, log space) ----
+
+LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
+                                 int sample_count, const RowSpan* spans, int span_count,
+                                 const LikelihoodModel& model) noexcept;
+// log p(z | x) = edge_weight Σ_k log p_k + silhouette_weight log p_s.
+double log_likelihood(const Observation& obs, const EdgeSample* samples, int sample_count,
+                      const RowSpan* spans, int span_count, const LikelihoodModel& model) noexcept;
+// f(x) = -log p(z | x): Eq. 5 in log space (NM compares values only, so
+// minimising -log p is the same search as minimising -p).
+inline double objective(const Observation& obs, const EdgeSample* samples, int sample_count,
+                        const RowSpan* spans, int span_count,
+                        const LikelihoodModel& model) noexcept {
+  return -log_likelihood(obs, samples, sample_count, spans, span_count, model);
+}
+
+// Convenience overloads on a config: they validate (may throw) and rebuild
+// the step weights on every call (2W + 1 exp, no heap). Prefer the model.
+double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, int count,
+                           const LikelihoodConfig& config);
+double log_likelihood(const Observation& obs, const EdgeSample* samples, int sample_count,
+                      const RowSpan* spans, int span_count, const LikelihoodConfig& config);
+
+// ---- Helpers for tests and bindings (these allocate / throw) ----
+
+// The silhouette of a mask (nonzero = inside) as sorted row spans.
+Silhouette spans_from_mask(const cv::Mat& mask);
+// Throws std::invalid_argument unless spans are sorted by (y, x_begin),
+// non-overlapping, non-empty and inside a width x height image.
+void validate_silhouette(const RowSpan* spans, int count, int width, int height);
+
+}  // namespace handtrack

@@ -1,0 +1,276 @@
+#include "handtrack/likelihood.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "handtrack/error.hpp"
+
+namespace handtrack {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// Renormalise the running product of p_k before it can overflow; validate()
+// keeps every p_k below 1e100, so the product stays below 1e300.
+constexpr double kProductLimit = 1e200;
+constexpr double kMaxEdgeFactor = 1e100;
+
+// Where the edge kernels read the padded maps: pointers to pixel (0, 0).
+struct EdgeView {
+  const uint8_t* edge;
+  ptrdiff_t edge_step;  // bytes per padded row
+  const float* grad;    // (gx, gy) interleaved
+  ptrdiff_t grad_step;  // floats per padded row
+  int width, height, pad;
+};
+
+EdgeView edge_view(const Observation& obs) {
+  const int p = obs.pad_px;
+  return {obs.edges_padded.ptr<uint8_t>(p) + p,
+          ptrdiff_t(obs.edges_padded.step[0]),
+          obs.grad_unit_padded.ptr<float>(p) + 2 * p,
+          ptrdiff_t(obs.grad_unit_padded.step[0] / sizeof(float)),
+          obs.width,
+          obs.height,
+          p};
+}
+
+// Σ_m C exp(-(z_m - x_k)² / 2σ_e²) for one sample (Sec. 5 edge term), i.e.
+// p_k - 1. O(2W + 1) table lookups.
+inline double edge_weight_sum(const EdgeView& v, const EdgeSample& s, int W, const double* w,
+                              bool gate, double cos_tol) {
+  const double x = s.x_px, y = s.y_px, nx = s.nx, ny = s.ny;
+  double sum = 0.0;
+  const auto agrees = [&](int ix, int iy) {
+    const float* g = v.grad + iy * v.grad_step + 2 * ix;
+    return std::abs(g[0] * nx + g[1] * ny) >= cos_tol;
+  };
+  // Fast path: both ends of the search line round into the padded map, so
+  // every step in between does too (rounding is monotone along a line).
+  const double lo = -v.pad - 0.5, hi_x = v.width + v.pad - 0.5, hi_y = v.height + v.pad - 0.5;
+  const double xa = x - W * nx, xb = x + W * nx, ya = y - W * ny, yb = y + W * ny;
+  if (xa >= lo && xa < hi_x && xb >= lo && xb < hi_x && ya >= lo && ya < hi_y && yb >= lo &&
+      yb < hi_y) {
+    const double shift = v.pad + 0.5;  // makes the argument non-negative: truncation = floor
+    for (int k = -W; k <= W; ++k) {
+      const int ix = int(x + k * nx + shift) - v.pad;
+      const int iy = int(y + k * ny + shift) - v.pad;
+      if (!v.edge[iy * v.edge_step + ix]) continue;
+      if (gate && !agrees(ix, iy)) continue;
+      sum += w[k + W];
+    }
+    return sum;
+  }
+  // Slow path (search line leaves the padded map, or non-finite input):
+  // bounds-check every step; outside the image there are no edges.
+  for (int k = -W; k <= W; ++k) {
+    const double px = x + k * nx, py = y + k * ny;
+    if (!(px >= -0.5 && px < v.width - 0.5 && py >= -0.5 && py < v.height - 0.5)) continue;
+    const int ix = int(px + 0.5), iy = int(py + 0.5);
+    if (!v.edge[iy * v.edge_step + ix]) continue;
+    if (gate && !agrees(ix, iy)) continue;
+    sum += w[k + W];
+  }
+  return sum;
+}
+
+struct EdgeTotal {
+  double log_sum = 0.0;
+  int visible = 0;
+};
+
+EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int count,
+                     const LikelihoodModel& model) {
+  const EdgeView v = edge_view(obs);
+  const LikelihoodConfig& c = model.config();
+  const bool gate = c.orientation_gating;
+  // Σ log p_k as the log of a running product: one log per ~dozens of
+  // samples instead of one per sample.
+  EdgeTotal total;
+  double product = 1.0;
+  for (int i = 0; i < count; ++i) {
+    if (!samples[i].visible) continue;
+    ++total.visible;
+    const double sum = edge_weight_sum(v, samples[i], c.search_px, model.step_weights(), gate,
+                                       model.cos_tolerance());
+    product *= 1.0 + sum;
+    if (product > kProductLimit) {
+      total.log_sum += std::log(product);
+      product = 1.0;
+    }
+  }
+  total.log_sum += std::log(product);
+  return total;
+}
+
+void require_finite_positive(double v, const char* name) {
+  require(std::isfinite(v) && v > 0, name, "a finite value > 0", std::to_string(v));
+}
+
+}  // namespace
+
+void validate(const LikelihoodConfig& c) {
+  require_finite_positive(c.sigma_e_px, "sigma_e_px");
+  require(std::isfinite(c.q) && c.q > 0 && c.q <= 1, "q", "in (0, 1]", std::to_string(c.q));
+  require_finite_positive(c.lambda_per_px, "lambda_per_px");
+  require(c.search_px >= 0 && c.search_px <= kMaxSearchPx, "search_px",
+          "in [0, " + std::to_string(kMaxSearchPx) + "]", std::to_string(c.search_px));
+  require(std::isfinite(c.orientation_tolerance_rad) && c.orientation_tolerance_rad >= 0 &&
+              c.orientation_tolerance_rad <= kPi / 2,
+          "orientation_tolerance_rad", "in [0, pi/2]", std::to_string(c.orientation_tolerance_rad));
+  require_finite_positive(c.sigma_s, "sigma_s");
+  require(std::isfinite(c.silhouette_min_area_px) && c.silhouette_min_area_px >= 1,
+          "silhouette_min_area_px", ">= 1", std::to_string(c.silhouette_min_area_px));
+  require(std::isfinite(c.edge_weight) && c.edge_weight >= 0, "edge_weight", "a finite value >= 0",
+          std::to_string(c.edge_weight));
+  require(std::isfinite(c.silhouette_weight) && c.silhouette_weight >= 0, "silhouette_weight",
+          "a finite value >= 0", std::to_string(c.silhouette_weight));
+  const double factor = 1.0 / (std::sqrt(2.0 * kPi) * c.sigma_e_px * c.q * c.lambda_per_px);
+  require(factor * (2 * c.search_px + 1) <= kMaxEdgeFactor, "sigma_e_px * q * lambda_per_px",
+          "large enough that 1/(sqrt(2 pi) sigma_e q lambda) (2W + 1) <= 1e100",
+          std::to_string(factor));
+}
+
+LikelihoodModel::LikelihoodModel(const LikelihoodConfig& config) : config_(config) {
+  validate(config);
+  // Sec. 5: 1/(√(2π) σ_e q λ) exp(-s² / 2σ_e²) for each integer step s.
+  const double c =
+      1.0 / (std::sqrt(2.0 * kPi) * config.sigma_e_px * config.q * config.lambda_per_px);
+  const int W = config.search_px;
+  for (int s = -W; s <= W; ++s)
+    weights_[s + W] = c * std::exp(-double(s) * s / (2.0 * config.sigma_e_px * config.sigma_e_px));
+  cos_tolerance_ = std::cos(config.orientation_tolerance_rad);
+}
+
+double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, int count,
+                           const LikelihoodModel& model) noexcept {
+  return edge_total(obs, samples, count, model).log_sum;
+}
+
+void edge_log_terms(const Observation& obs, const EdgeSample* samples, int count,
+                    const LikelihoodModel& model, double* out) noexcept {
+  const EdgeView v = edge_view(obs);
+  const LikelihoodConfig& c = model.config();
+  for (int i = 0; i < count; ++i)
+    out[i] = samples[i].visible
+                 ? std::log1p(edge_weight_sum(v, samples[i], c.search_px, model.step_weights(),
+                                              c.orientation_gating, model.cos_tolerance()))
+                 : 0.0;
+}
+
+int64_t silhouette_area(const RowSpan* spans, int count) noexcept {
+  int64_t area = 0;
+  for (int i = 0; i < count; ++i) area += spans[i].x_end - spans[i].x_begin;
+  return area;
+}
+
+namespace {
+struct XorArea {
+  int64_t xor_px = 0, model_px = 0;
+};
+
+XorArea xor_area(const Observation& obs, const RowSpan* spans, int count) {
+  int64_t inside = 0, model = 0;
+  for (int i = 0; i < count; ++i) {
+    const RowSpan& s = spans[i];
+    if (s.y < 0 || s.y >= obs.height) continue;
+    const int xb = std::max(s.x_begin, 0), xe = std::min(s.x_end, obs.width);
+    if (xe <= xb) continue;
+    const int32_t* pre = obs.prefix_row(s.y);
+    inside += pre[xe] - pre[xb];
+    model += xe - xb;
+  }
+  // |F xor M| = |F| + |M| - 2 |F ∩ M|
+  return {obs.foreground_count + model - 2 * inside, model};
+}
+}  // namespace
+
+int64_t xor_count(const Observation& obs, const RowSpan* spans, int count) noexcept {
+  return xor_area(obs, spans, count).xor_px;
+}
+
+double silhouette_log_from_xor(const Observation& obs, int64_t xor_px,
+                               const LikelihoodModel& model) noexcept {
+  const LikelihoodConfig& c = model.config();
+  double a = double(xor_px);
+  if (c.silhouette_relative) a /= std::max(double(obs.foreground_count), c.silhouette_min_area_px);
+  const double r = a / c.sigma_s;
+  return -0.5 * r * r;  // log of p_s = exp(-A² / 2σ_s²), Sec. 5
+}
+
+double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, int count,
+                                 const LikelihoodModel& model) noexcept {
+  return silhouette_log_from_xor(obs, xor_count(obs, spans, count), model);
+}
+
+LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
+                                 int sample_count, const RowSpan* spans, int span_count,
+                                 const LikelihoodModel& model) noexcept {
+  LikelihoodParts parts;
+  const EdgeTotal edge = edge_total(obs, samples, sample_count, model);
+  const XorArea area = xor_area(obs, spans, span_count);
+  parts.edge_log = edge.log_sum;
+  parts.visible_samples = edge.visible;
+  parts.xor_px = area.xor_px;
+  parts.model_area_px = area.model_px;
+  parts.silhouette_log = silhouette_log_from_xor(obs, area.xor_px, model);
+  // Eq. 5 in log space: log p = log p_s + Σ_k log p_k (with optional weights).
+  parts.log_likelihood = model.config().edge_weight * parts.edge_log +
+                         model.config().silhouette_weight * parts.silhouette_log;
+  return parts;
+}
+
+double log_likelihood(const Observation& obs, const EdgeSample* samples, int sample_count,
+                      const RowSpan* spans, int span_count, const LikelihoodModel& model) noexcept {
+  return likelihood_parts(obs, samples, sample_count, spans, span_count, model).log_likelihood;
+}
+
+double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, int count,
+                           const LikelihoodConfig& config) {
+  return edge_log_likelihood(obs, samples, count, LikelihoodModel(config));
+}
+
+double log_likelihood(const Observation& obs, const EdgeSample* samples, int sample_count,
+                      const RowSpan* spans, int span_count, const LikelihoodConfig& config) {
+  return log_likelihood(obs, samples, sample_count, spans, span_count, LikelihoodModel(config));
+}
+
+Silhouette spans_from_mask(const cv::Mat& mask) {
+  require(!mask.empty() && mask.type() == CV_8UC1, "mask", "a non-empty uint8 (H, W) mask",
+          "type " + std::to_string(mask.type()));
+  Silhouette spans;
+  for (int y = 0; y < mask.rows; ++y) {
+    const uint8_t* row = mask.ptr<uint8_t>(y);
+    int x = 0;
+    while (x < mask.cols) {
+      while (x < mask.cols && !row[x]) ++x;
+      if (x == mask.cols) break;
+      const int begin = x;
+      while (x < mask.cols && row[x]) ++x;
+      spans.push_back({y, begin, x});
+    }
+  }
+  return spans;
+}
+
+void validate_silhouette(const RowSpan* spans, int count, int width, int height) {
+  for (int i = 0; i < count; ++i) {
+    const RowSpan& s = spans[i];
+    const std::string at = "spans[" + std::to_string(i) + "]";
+    const std::string got = "(y=" + std::to_string(s.y) + ", x_begin=" + std::to_string(s.x_begin) +
+                            ", x_end=" + std::to_string(s.x_end) + ")";
+    require(s.y >= 0 && s.y < height && s.x_begin >= 0 && s.x_begin <= s.x_end && s.x_end <= width,
+            at,
+            "0 <= y < " + std::to_string(height) +
+                " and 0 <= x_begin <= x_end <= " + std::to_string(width),
+            got);
+    if (i > 0) {
+      const RowSpan& p = spans[i - 1];
+      require(p.y < s.y || (p.y == s.y && p.x_end <= s.x_begin), at,
+              "sorted by (y, x_begin) and not overlapping the previous span", got);
+    }
+  }
+}
+
+}  // namespace handtrack
