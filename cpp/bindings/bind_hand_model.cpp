@@ -15,8 +15,8 @@ void bind_hand_model(py::module_& m) {
       py::cast(std::vector<std::string>(keypoint_names().begin(), keypoint_names().end()));
   m.attr("DOF_LOWER") = py::cast(std::vector<double>(dof_lower().begin(), dof_lower().end()));
   m.attr("DOF_UPPER") = py::cast(std::vector<double>(dof_upper().begin(), dof_upper().end()));
-  m.attr("SOLID_PARENT") = py::cast(std::vector<int>(HandModel::solid_parent().begin(),
-                                                     HandModel::solid_parent().end()));
+  m.attr("SOLID_PARENT") = py::cast(
+      std::vector<int>(HandModel::solid_parent().begin(), HandModel::solid_parent().end()));
   m.attr("THUMB_REST_ROTATION") = Eigen::Matrix3d(HandModel::thumb_rest_rotation());
 
   py::class_<HandShape>(m, "HandShape", "Dimensions of one hand in the hand frame (mm).")
@@ -68,7 +68,8 @@ void bind_hand_model(py::module_& m) {
           "solids",
           [](const HandModel& model, const py::object& state) {
             auto arr = as_rows(state, kStateDim, "state");
-            if (arr.shape(0) != 1) throw py::value_error("state: expected one state of shape (26,)");
+            if (arr.shape(0) != 1)
+              throw py::value_error("state: expected one state of shape (26,)");
             HandModel::check_state(arr.data(), "state");
             HandPose pose;
             model.forward(arr.data(), pose);

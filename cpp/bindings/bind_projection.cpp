@@ -51,7 +51,8 @@ void bind_projection(py::module_& m) {
           [](const Projector& p, const py::object& states) {
             auto arr = as_rows(states, kStateDim, "states");
             const py::ssize_t n = arr.shape(0), k = p.config().num_samples;
-            for (py::ssize_t i = 0; i < n; ++i) HandModel::check_state(arr.data() + i * kStateDim, "states");
+            for (py::ssize_t i = 0; i < n; ++i)
+              HandModel::check_state(arr.data() + i * kStateDim, "states");
             py::array_t<double> points({n, k, py::ssize_t(2)}), normals({n, k, py::ssize_t(2)});
             py::array_t<double> depth({n, k});
             py::array_t<bool> visible({n, k});
@@ -99,7 +100,8 @@ void bind_projection(py::module_& m) {
           "outlines",
           [](const Projector& p, const py::object& state) {
             auto arr = as_rows(state, kStateDim, "state");
-            if (arr.shape(0) != 1) throw py::value_error("state: expected one state of shape (26,)");
+            if (arr.shape(0) != 1)
+              throw py::value_error("state: expected one state of shape (26,)");
             HandModel::check_state(arr.data(), "state");
             ProjectedHand ph;
             p.project(arr.data(), ph);
@@ -116,7 +118,8 @@ void bind_projection(py::module_& m) {
           "silhouette",
           [](const Projector& p, const py::object& state, py::object roi) {
             auto arr = as_rows(state, kStateDim, "state");
-            if (arr.shape(0) != 1) throw py::value_error("state: expected one state of shape (26,)");
+            if (arr.shape(0) != 1)
+              throw py::value_error("state: expected one state of shape (26,)");
             HandModel::check_state(arr.data(), "state");
             int x0 = 0, y0 = 0, w = p.camera().width, h = p.camera().height;
             if (!roi.is_none()) {

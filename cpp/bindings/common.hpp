@@ -57,7 +57,8 @@ inline void require_finite(const py::array_t<double, py::array::c_style>& a, con
   const double* p = a.data();
   for (py::ssize_t i = 0; i < a.size(); ++i)
     if (!std::isfinite(p[i]))
-      throw py::value_error(std::string(name) + ": expected finite values, got NaN or inf at flat index " +
+      throw py::value_error(std::string(name) +
+                            ": expected finite values, got NaN or inf at flat index " +
                             std::to_string(i));
 }
 
@@ -68,16 +69,21 @@ inline cv::Mat image_view(const py::array& obj, const char* name, int channels /
     throw py::value_error(std::string(name) + ": expected dtype uint8, got " +
                           std::string(py::str(obj.dtype())));
   if (!(obj.flags() & py::array::c_style))
-    throw py::value_error(std::string(name) + ": expected a C-contiguous array (use np.ascontiguousarray)");
+    throw py::value_error(std::string(name) +
+                          ": expected a C-contiguous array (use np.ascontiguousarray)");
   int c = obj.ndim() == 2 ? 1 : (obj.ndim() == 3 ? int(obj.shape(2)) : -1);
   if (c < 1 || (channels != 0 && c != channels)) {
     std::ostringstream s;
-    s << name << ": expected shape (H, W" << (channels == 3 ? ", 3)" : channels == 1 ? ")" : "[, C])")
+    s << name << ": expected shape (H, W"
+      << (channels == 3   ? ", 3)"
+          : channels == 1 ? ")"
+                          : "[, C])")
       << ", got " << shape_str(obj);
     throw py::value_error(s.str());
   }
   if (obj.shape(0) == 0 || obj.shape(1) == 0)
-    throw py::value_error(std::string(name) + ": expected a non-empty image, got " + shape_str(obj));
+    throw py::value_error(std::string(name) + ": expected a non-empty image, got " +
+                          shape_str(obj));
   return cv::Mat(int(obj.shape(0)), int(obj.shape(1)), CV_8UC(c), const_cast<void*>(obj.data()));
 }
 

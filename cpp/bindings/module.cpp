@@ -8,8 +8,9 @@ namespace py = pybind11;
 using namespace handtrack::bindings;
 
 PYBIND11_MODULE(_core, m) {
-  m.doc() = "handtrack compiled core (C++17): kinematics, projection, likelihood, "
-            "feasible space, Nelder-Mead";
+  m.doc() =
+      "handtrack compiled core (C++17): kinematics, projection, likelihood, "
+      "feasible space, Nelder-Mead";
   // std::invalid_argument -> ValueError is pybind11's default; out_of_range ->
   // IndexError; anything else derived from std::exception -> RuntimeError.
   bind_hand_model(m);

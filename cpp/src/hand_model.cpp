@@ -40,16 +40,16 @@ HandShape HandShape::from_hand_length(double hand_length_mm) {
   const double L = hand_length_mm, s = hand_length_mm / 185.0;
   HandShape h;
   // Proportions of an average adult hand (wrist-to-middle-tip = 1).
-  h.base_mm << 0.110 * L, 0.120 * L, 0.050 * L,  // thumb CMC
-      0.115 * L, 0.455 * L, 0.0,                  // index MCP
-      0.0, 0.475 * L, 0.0,                        // middle MCP (on +y by definition)
-      -0.105 * L, 0.450 * L, 0.0,                 // ring MCP
-      -0.200 * L, 0.410 * L, 0.0;                 // pinky MCP
+  h.base_mm << 0.110 * L, 0.120 * L, 0.050 * L,    // thumb CMC
+      0.115 * L, 0.455 * L, 0.0,                   // index MCP
+      0.0, 0.475 * L, 0.0,                         // middle MCP (on +y by definition)
+      -0.105 * L, 0.450 * L, 0.0,                  // ring MCP
+      -0.200 * L, 0.410 * L, 0.0;                  // pinky MCP
   h.length_mm << 0.245 * L, 0.175 * L, 0.150 * L,  // thumb metacarpal, proximal, distal
-      0.220 * L, 0.135 * L, 0.110 * L,              // index
-      0.245 * L, 0.155 * L, 0.125 * L,              // middle
-      0.225 * L, 0.150 * L, 0.115 * L,              // ring
-      0.175 * L, 0.100 * L, 0.100 * L;              // pinky
+      0.220 * L, 0.135 * L, 0.110 * L,             // index
+      0.245 * L, 0.155 * L, 0.125 * L,             // middle
+      0.225 * L, 0.150 * L, 0.115 * L,             // ring
+      0.175 * L, 0.100 * L, 0.100 * L;             // pinky
   const double finger[3][2] = {{9.5, 8.5}, {8.5, 7.5}, {7.5, 6.5}};
   const double thumb[3][2] = {{13.0, 11.0}, {10.5, 9.5}, {9.5, 8.5}};
   for (int d = 0; d < kNumDigits; ++d)
@@ -77,7 +77,8 @@ void HandShape::validate() const {
       check(length_mm(d, k), 1, 200, "length_mm[" + std::to_string(d) + "]");
     }
   for (int i = 0; i < kNumPhalanges; ++i)
-    for (int e = 0; e < 2; ++e) check(radius_mm(i, e), 0.5, 50, "radius_mm[" + std::to_string(i) + "]");
+    for (int e = 0; e < 2; ++e)
+      check(radius_mm(i, e), 0.5, 50, "radius_mm[" + std::to_string(i) + "]");
   check(palm_thickness_mm, 1, 100, "palm_thickness_mm");
   check(wrist_width_mm, 5, 200, "wrist_width_mm");
 }
@@ -162,7 +163,8 @@ void HandModel::forward(const double* x, HandPose& pose) const {
   const Eigen::Vector3d pky = shape_.base_mm.row(4).transpose();
   const std::array<Eigen::Vector3d, 4> quad = {
       Eigen::Vector3d(half_w, 0, 0), Eigen::Vector3d(idx.x() + shape_.radius_mm(3, 0), idx.y(), 0),
-      Eigen::Vector3d(pky.x() - shape_.radius_mm(12, 0), pky.y(), 0), Eigen::Vector3d(-half_w, 0, 0)};
+      Eigen::Vector3d(pky.x() - shape_.radius_mm(12, 0), pky.y(), 0),
+      Eigen::Vector3d(-half_w, 0, 0)};
   Solid& palm = pose.solids[kPalmSolid];
   palm.kind = Solid::Kind::kSlab;
   for (int i = 0; i < 4; ++i) {
@@ -184,7 +186,8 @@ RowMatrixXd HandModel::keypoints(const ConstRowMatrixRef& states) const {
   for (Eigen::Index i = 0; i < states.rows(); ++i) check_state(states.row(i).data(), "states");
   RowMatrixXd out(states.rows(), 3 * kNumKeypoints);
 #pragma omp parallel for schedule(static) if (states.rows() > 64)
-  for (Eigen::Index i = 0; i < states.rows(); ++i) keypoints(states.row(i).data(), out.row(i).data());
+  for (Eigen::Index i = 0; i < states.rows(); ++i)
+    keypoints(states.row(i).data(), out.row(i).data());
   return out;
 }
 

@@ -53,7 +53,8 @@ void convex_hull(HullPoint* pts, int n, Outline& out) {
     out.y_min = std::min(out.y_min, p.px.y());
     out.y_max = std::max(out.y_max, p.px.y());
   }
-  for (int i = 0; i < out.size; ++i) out.perimeter_px += (out.px[(i + 1) % out.size] - out.px[i]).norm();
+  for (int i = 0; i < out.size; ++i)
+    out.perimeter_px += (out.px[(i + 1) % out.size] - out.px[i]).norm();
 }
 
 // Strictly inside a counter-clockwise convex polygon.
@@ -92,7 +93,8 @@ void ProjectionConfig::validate() const {
   require(std::isfinite(near_mm) && near_mm > 0, "near_mm", "a positive distance",
           std::to_string(near_mm));
   require(std::isfinite(occlusion_tolerance_mm) && occlusion_tolerance_mm >= 0,
-          "occlusion_tolerance_mm", "a non-negative distance", std::to_string(occlusion_tolerance_mm));
+          "occlusion_tolerance_mm", "a non-negative distance",
+          std::to_string(occlusion_tolerance_mm));
 }
 
 Projector::Projector(const HandModel& model, const Camera& camera, const ProjectionConfig& config)
@@ -175,7 +177,8 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
     const Outline& o = out.outlines[si];
     const int n = samples_per_solid_[si];
     if (o.size < 3 || o.perimeter_px <= 0) {
-      for (int j = 0; j < n; ++j, ++k) out.samples[k] = EdgeSample{0, 0, 0, 0, 0, int16_t(si), false};
+      for (int j = 0; j < n; ++j, ++k)
+        out.samples[k] = EdgeSample{0, 0, 0, 0, 0, int16_t(si), false};
       continue;
     }
     // Solids sharing a joint with si: at that end, the cap edge is internal
@@ -257,7 +260,8 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
     const Outline& o = out.outlines[si];
     int* row_iv = iv + 2 * si;
     if (o.size < 3) {
-      for (int r = 0; r < rows; ++r) row_iv[r * 2 * kNumSolids] = row_iv[r * 2 * kNumSolids + 1] = 0;
+      for (int r = 0; r < rows; ++r)
+        row_iv[r * 2 * kNumSolids] = row_iv[r * 2 * kNumSolids + 1] = 0;
       continue;
     }
     const int r0 = std::max(row0, int(std::ceil(o.y_min))) - row0;
@@ -270,7 +274,8 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       const Eigen::Vector2d& a = o.px[e];
       const Eigen::Vector2d& b = o.px[(e + 1) % o.size];
       const double ya = std::min(a.y(), b.y()), yb = std::max(a.y(), b.y());
-      const int ea = std::max(r0, int(std::ceil(ya)) - row0), eb = std::min(r1, int(std::floor(yb)) - row0);
+      const int ea = std::max(r0, int(std::ceil(ya)) - row0),
+                eb = std::min(r1, int(std::floor(yb)) - row0);
       const double dy = b.y() - a.y();
       for (int r = ea; r <= eb; ++r) {
         const double y = r + row0;
@@ -317,7 +322,8 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
 
 void Projector::rasterise(const Silhouette& silhouette, uint8_t* mask, int x0, int y0, int cols,
                           int rows, int stride) {
-  for (int r = 0; r < rows; ++r) std::fill(mask + size_t(r) * stride, mask + size_t(r) * stride + cols, 0);
+  for (int r = 0; r < rows; ++r)
+    std::fill(mask + size_t(r) * stride, mask + size_t(r) * stride + cols, 0);
   for (const RowSpan& s : silhouette) {
     const int r = s.y - y0;
     if (r < 0 || r >= rows) continue;

@@ -72,8 +72,10 @@ double slab_entry(const Solid& s, const Eigen::Vector3d& dir) {
       return;
     }
     const double t = np / nd;
-    if (nd > 0) t_out = std::min(t_out, t);
-    else t_in = std::max(t_in, t);
+    if (nd > 0)
+      t_out = std::min(t_out, t);
+    else
+      t_in = std::max(t_in, t);
   };
   clip(c[0], c[1], c[2]);
   clip(c[4], c[5], c[6]);

@@ -85,8 +85,8 @@ def _analytic_angles(kp: np.ndarray, R: np.ndarray) -> np.ndarray:
         candidates = [(f, sa), (np.pi - f, sa + np.pi), (np.pi - f, sa - np.pi)]
         i0 = 4 * d
 
-        def penalty(c, i0=i0):
-            flex, abd = c[0], c[1] * _ABD_SIGN[d]
+        def penalty(c, i0=i0, sign=_ABD_SIGN[d]):
+            flex, abd = c[0], c[1] * sign
             return max(lo[i0] - flex, 0, flex - hi[i0]) + max(lo[i0 + 1] - abd, 0, abd - hi[i0 + 1])
 
         f, sa = min(candidates, key=penalty)
@@ -106,7 +106,9 @@ def shape_from_keypoints(kp: np.ndarray, R: np.ndarray | None = None) -> HandSha
     if R is None:
         R = hand_frame(kp)
     base = np.array([R.T @ (kp[b] - kp[0]) for b in _BASE])
-    length = np.array([[np.linalg.norm(kp[b + j + 1] - kp[b + j]) for j in range(3)] for b in _BASE])
+    length = np.array(
+        [[np.linalg.norm(kp[b + j + 1] - kp[b + j]) for j in range(3)] for b in _BASE]
+    )
     hand_length = np.linalg.norm(base[2]) + length[2].sum()
     shape = HandShape(float(np.clip(hand_length, 80, 400)))  # radii and palm scaled
     shape.base_mm = base

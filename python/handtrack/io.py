@@ -59,11 +59,15 @@ def read_init(path) -> dict:
         raise ValueError(f"{src}: keypoint_names must be the 21 MediaPipe names in order")
     out = {}
     if "keypoints_3d_mm" in d:
-        out["keypoints_3d_mm"] = _keypoint_array(d["keypoints_3d_mm"], (21, 3), "keypoints_3d_mm", src)
+        out["keypoints_3d_mm"] = _keypoint_array(
+            d["keypoints_3d_mm"], (21, 3), "keypoints_3d_mm", src
+        )
         if np.any(out["keypoints_3d_mm"][:, 2] <= 0):
             raise ValueError(f"{src}: keypoints_3d_mm must lie in front of the camera (z > 0)")
     if "keypoints_2d_px" in d:
-        out["keypoints_2d_px"] = _keypoint_array(d["keypoints_2d_px"], (21, 2), "keypoints_2d_px", src)
+        out["keypoints_2d_px"] = _keypoint_array(
+            d["keypoints_2d_px"], (21, 2), "keypoints_2d_px", src
+        )
     if not out:
         raise ValueError(f"{src}: needs keypoints_3d_mm (21 x 3) or keypoints_2d_px (21 x 2)")
     if "hand_length_mm" in d:

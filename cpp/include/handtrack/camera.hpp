@@ -10,7 +10,7 @@
 namespace handtrack {
 
 struct Camera {
-  int width = 0, height = 0;  // px
+  int width = 0, height = 0;              // px
   double fx = 0, fy = 0, cx = 0, cy = 0;  // px
 
   Camera() = default;

@@ -16,7 +16,7 @@
 namespace handtrack {
 
 constexpr int kNumPhalanges = kNumDigits * kBonesPerDigit;  // 15
-constexpr int kNumSolids = 1 + kNumPhalanges;                // palm + phalanges
+constexpr int kNumSolids = 1 + kNumPhalanges;               // palm + phalanges
 constexpr int kPalmSolid = 0;
 // Solid of bone b (0 = from the digit's base) of digit d.
 constexpr int phalanx_solid(int digit, int bone) { return 1 + kBonesPerDigit * digit + bone; }

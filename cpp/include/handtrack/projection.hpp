@@ -23,9 +23,9 @@
 namespace handtrack {
 
 struct ProjectionConfig {
-  int num_samples = 200;    // K: edge samples over the whole hand
-  int circle_points = 16;   // points per cap circle (4..64)
-  double near_mm = 10.0;    // solids with any point closer than this are dropped
+  int num_samples = 200;                // K: edge samples over the whole hand
+  int circle_points = 16;               // points per cap circle (4..64)
+  double near_mm = 10.0;                // solids with any point closer than this are dropped
   double occlusion_tolerance_mm = 0.5;  // a solid must be this much nearer to hide a sample
   void validate() const;
 };
@@ -39,7 +39,7 @@ struct Outline {
   int size = 0;  // 0: solid not projected (behind the near plane)
   std::array<Eigen::Vector2d, kMaxOutlineVertices> px;
   std::array<double, kMaxOutlineVertices> depth_mm;
-  std::array<int8_t, kMaxOutlineVertices> cap;  // 0 proximal, 1 distal, -1 slab corner
+  std::array<int8_t, kMaxOutlineVertices> cap;        // 0 proximal, 1 distal, -1 slab corner
   double x_min = 0, x_max = 0, y_min = 0, y_max = 0;  // bounding box (px)
   double perimeter_px = 0;
 };

@@ -10,11 +10,11 @@ namespace handtrack {
 
 // One of the K edge samples x_k of the paper (Sec. 5).
 struct EdgeSample {
-  float x_px = 0, y_px = 0;    // position on the projected outline
-  float nx = 0, ny = 0;        // unit outward normal (image plane)
-  float depth_mm = 0;          // camera-frame z of the 3D point it comes from
-  int16_t solid = 0;           // index of the solid whose outline it lies on
-  bool visible = true;         // false: hidden behind a nearer solid
+  float x_px = 0, y_px = 0;  // position on the projected outline
+  float nx = 0, ny = 0;      // unit outward normal (image plane)
+  float depth_mm = 0;        // camera-frame z of the 3D point it comes from
+  int16_t solid = 0;         // index of the solid whose outline it lies on
+  bool visible = true;       // false: hidden behind a nearer solid
 };
 
 // Pixels [x_begin, x_end) of row y belong to the silhouette. A silhouette is a

@@ -1,0 +1,109 @@
+"""The ``handtrack`` command line. User errors print one clear line and exit 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+class UserError(Exception):
+    """A problem with the user's input: reported without a traceback."""
+
+
+def read_state(path) -> tuple[np.ndarray, float | None]:
+    """state.json: a list of 26 numbers, or {"state": [...26], "hand_length_mm": L}."""
+    from .io import read_json
+
+    d = read_json(path, "state file")
+    length = None
+    if isinstance(d, dict):
+        if "state" not in d:
+            raise ValueError(f"{path}: expected a list of 26 numbers or an object with 'state'")
+        length = d.get("hand_length_mm")
+        d = d["state"]
+    try:
+        x = np.asarray(d, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{path}: state must be 26 numbers") from None
+    if x.shape != (26,):
+        raise ValueError(f"{path}: state must be 26 numbers, got shape {x.shape}")
+    return x, length
+
+
+def cmd_render(args) -> int:
+    import cv2
+
+    from .model import Camera, HandModel, HandShape, Projector
+    from .overlay import draw_model
+
+    cam = Camera.from_json(args.camera)
+    x, length = read_state(args.state)
+    model = HandModel(HandShape(length or args.hand_length))
+    proj = Projector(model, cam)
+    if args.image:
+        img = cv2.imread(str(args.image), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise UserError(f"--image: cannot read {args.image}")
+        if img.dtype != np.uint8:
+            img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
+    else:
+        img = np.full((cam.height, cam.width, 3), 40, np.uint8)
+    out = draw_model(img, proj, x, normal_len_px=args.normals)
+    if not cv2.imwrite(str(args.out), out):
+        raise UserError(f"--out: cannot write {args.out}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    return run_demo(Path(args.out), seed=args.seed, frames=args.frames)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="handtrack", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("render", help="draw the model's edge samples and silhouette for a state")
+    r.add_argument("--camera", required=True, type=Path, help="camera.json")
+    r.add_argument("--state", required=True, type=Path, help="JSON: 26 numbers or {'state': [...]}")
+    r.add_argument("--image", type=Path, help="background image (default: grey)")
+    r.add_argument("--out", required=True, type=Path, help="output PNG")
+    r.add_argument("--hand-length", type=float, default=185.0, help="hand length in mm")
+    r.add_argument("--normals", type=float, default=0.0, help="draw normals of this length (px)")
+    r.set_defaults(func=cmd_render)
+
+    d = sub.add_parser("demo", help="synthesise a short sequence, track it, write video and plot")
+    d.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--frames", type=int, default=60)
+    d.set_defaults(func=cmd_demo)
+
+    for mod in ("cli_synth", "cli_track"):
+        try:
+            m = __import__(f"handtrack.{mod}", fromlist=["add_parser"])
+        except ImportError:
+            continue
+        m.add_parser(sub)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, ValueError, FileNotFoundError) as e:
+        print(f"handtrack {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"handtrack {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
