@@ -4,7 +4,16 @@ A Monte Carlo Nelder-Mead simplex tracker (Lin, Wu & Huang) with a C++ core.
 """
 
 from . import _core
+from ._core import (
+    BackgroundSubtractor,
+    CueConfig,
+    LikelihoodConfig,
+    LikelihoodParts,
+    Observation,
+    SkinModel,
+)
 from .calibration import FitResult, fit_to_keypoints
+from .cues import load_skin_model, save_skin_model
 from .model import (
     DOF_LOWER,
     DOF_NAMES,
@@ -24,6 +33,15 @@ __version__ = "0.1.0"
 __all__ = [
     "_core",
     "__version__",
+    # image cues and likelihood
+    "BackgroundSubtractor",
+    "CueConfig",
+    "LikelihoodConfig",
+    "LikelihoodParts",
+    "Observation",
+    "SkinModel",
+    "load_skin_model",
+    "save_skin_model",
     # hand model, camera, projection, calibration
     "Camera",
     "DOF_LOWER",
