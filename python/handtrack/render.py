@@ -378,9 +378,13 @@ def render_model_view(
     # Dark rim where the visible solid changes, so overlapping parts stay readable.
     sol = r.solid
     rim = np.zeros(sol.shape, dtype=bool)
-    rim[:, 1:] |= sol[:, 1:] != sol[:, :-1]
-    rim[1:, :] |= sol[1:, :] != sol[:-1, :]
-    img[rim] *= 0.55
+    dx = sol[:, 1:] != sol[:, :-1]
+    dy = sol[1:, :] != sol[:-1, :]
+    rim[:, 1:] |= dx
+    rim[:, :-1] |= dx
+    rim[1:, :] |= dy
+    rim[:-1, :] |= dy
+    img[rim & r.mask] *= 0.55  # outline and part boundaries, inside the hand only
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
@@ -407,7 +411,8 @@ def draw_edge_samples(
 ) -> np.ndarray:
     """Draw edge samples (K, 2) px on a copy of ``image`` (H, W, 3) uint8.
 
-    visible: (K,) bool; hidden samples are drawn smaller in ``color_hidden``.
+    visible: (K,) bool; hidden samples are drawn smaller in ``color_hidden``, under
+    the visible ones.
     normals: optional (K, 2) unit outward normals, drawn as short ticks.
     Returns the annotated copy.
     """
@@ -421,7 +426,9 @@ def draw_edge_samples(
     nrm = None if normals is None else np.asarray(normals, dtype=float).reshape(-1, 2)
     if nrm is not None and nrm.shape != pts.shape:
         raise ValueError(f"normals: expected shape {pts.shape}, got {nrm.shape}")
-    for i, (p, v) in enumerate(zip(pts, vis)):
+    order = np.concatenate([np.flatnonzero(~vis), np.flatnonzero(vis)])  # visible on top
+    for i in order:
+        p, v = pts[i], vis[i]
         if not np.all(np.isfinite(p)):
             continue
         c = (int(round(p[0])), int(round(p[1])))

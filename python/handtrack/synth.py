@@ -20,7 +20,7 @@ palm towards the camera and the fingers up:
   image plane, fingers moving slowly.
 - ``fast_fingers``: fast open/close cycles (about 0.25 s each), the hand nearly still.
 - ``fist``: open, close into a fist, hold, open again.
-- ``approach_retreat``: towards the camera (600 mm -> 380 mm) and back.
+- ``approach_retreat``: towards the camera (490 -> 390 mm), away (590 mm) and back.
 
 Timing: a script spans 150 frames at 30 fps. Longer sequences play the same
 script more slowly; shorter ones play its beginning at full speed, so the
@@ -285,11 +285,9 @@ SEQUENCES: dict[str, Script] = {
         roll=lambda s: np.column_stack([0 * s, 0 * s, _sin(s, 150, 0.1)]),
     ),
     "approach_retreat": Script(
-        "the hand comes towards the camera (600 -> 380 mm) and goes back",
+        "the hand comes towards the camera (490 -> 390 mm), retreats (590 mm) and comes back",
         keys=[(0.0, 0.03), (15.0, 0.03), (55.0, 0.5), (95.0, 0.15), (150.0, 0.55)],
-        centre=lambda s: np.column_stack(
-            [_sin(s, 150, 15.0), 0 * s, 110.0 * np.cos(2 * np.pi * s / 150) + 10.0]
-        ),
+        centre=lambda s: np.column_stack([_sin(s, 150, 15.0), 0 * s, _sin(s, 150, -100.0)]),
         rotation=lambda s: np.column_stack([_sin(s, 150, 0.1), _sin(s, 75, 0.15), 0 * s]),
         roll=_zeros3,
     ),
