@@ -5,13 +5,12 @@ from __future__ import annotations
 import json
 
 import cv2
+import handtrack as ht
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
-import handtrack as ht
 from handtrack import render, synth
 from handtrack.io import INIT_FORMAT, RESULT_FORMAT, read_init
+from scipy.spatial.transform import Rotation
 
 SIZE = (320, 240)
 SYNTHETIC = synth.FingerSource()
