@@ -423,6 +423,8 @@ def make_sequence(
         frames_dir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise ValueError(f"cannot create {frames_dir}: {e}") from None
+    for stale in frames_dir.glob("frame_*.png"):  # a longer earlier run must not leave frames
+        stale.unlink()
     projector = Projector(model, camera)
     background = make_background(w, h, rng_bg)
     for i, x in enumerate(states):

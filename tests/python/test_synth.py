@@ -269,6 +269,10 @@ def test_cli_writes_sequences(tmp_path, capsys):
         assert (out / name / "init.json").is_file() and (out / name / "gt.json").is_file()
     assert not (out / "palm_rotation").exists()
     assert "wrote" in capsys.readouterr().out
+    # A shorter run into the same folder leaves no stale frames behind.
+    assert _cli(argv[:3] + ["2"] + argv[4:] + ["--sequence", "fist", "--fingers", "synthetic"]) == 0
+    assert len(list((out / "fist" / "frames").glob("frame_*.png"))) == 2
+    assert len(json.loads((out / "fist" / "gt.json").read_text())["frames"]) == 2
 
 
 @pytest.mark.parametrize(
