@@ -3,7 +3,7 @@
 A Monte Carlo Nelder-Mead simplex tracker (Lin, Wu & Huang) with a C++ core.
 """
 
-from . import _core
+from . import _core, glove, synthetic_glove
 from ._core import (
     BackgroundSubtractor,
     CueConfig,
@@ -14,6 +14,7 @@ from ._core import (
 )
 from .calibration import FitResult, fit_to_keypoints
 from .cues import load_skin_model, save_skin_model
+from .feasible import FeasibleSpace, build_feasible_space
 from .model import (
     DOF_LOWER,
     DOF_NAMES,
@@ -26,6 +27,14 @@ from .model import (
     ProjectionConfig,
     Projector,
     rest_state,
+)
+from .optimize import (
+    NelderMeadResult,
+    TwoStageResult,
+    make_initial_simplex,
+    nelder_mead,
+    nelder_mead_batch,
+    two_stage_nelder_mead_batch,
 )
 
 __version__ = "0.1.0"
@@ -42,6 +51,17 @@ __all__ = [
     "SkinModel",
     "load_skin_model",
     "save_skin_model",
+    # feasible space and Nelder-Mead
+    "FeasibleSpace",
+    "NelderMeadResult",
+    "TwoStageResult",
+    "build_feasible_space",
+    "glove",
+    "make_initial_simplex",
+    "nelder_mead",
+    "nelder_mead_batch",
+    "synthetic_glove",
+    "two_stage_nelder_mead_batch",
     # hand model, camera, projection, calibration
     "Camera",
     "DOF_LOWER",
