@@ -2,7 +2,7 @@
 // the per-sample kernels (test- and diagnostics-level; the tracker evaluates
 // from C++). Conversion and GIL handling only.
 #include <algorithm>
-#include <chrono>
+#include <ctime>
 #include <memory>
 #include <optional>
 #include <string>
@@ -97,10 +97,15 @@ template <class F>
 double seconds_per_call(int repeats, F&& call) {
   if (repeats < 1) throw py::value_error("repeats: expected >= 1, got " + std::to_string(repeats));
   py::gil_scoped_release release;
-  const auto t0 = std::chrono::steady_clock::now();
+  // Thread CPU time: on a shared machine wall time counts other processes.
+  const auto now = [] {
+    timespec t{};
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+    return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+  };
+  const double t0 = now();
   for (int i = 0; i < repeats; ++i) call();
-  const auto t1 = std::chrono::steady_clock::now();
-  return std::chrono::duration<double>(t1 - t0).count() / repeats;
+  return (now() - t0) / repeats;
 }
 
 // Keeps the optimiser from discarding a result it never reads.
@@ -234,7 +239,7 @@ void bind_likelihood(py::module_& m) {
       py::arg("mask"), "Row spans (N, 3) int32 of (y, x_begin, x_end) of a mask's nonzero pixels.");
 
   // Timing loops for bench/likelihood_kernels.py: the kernel called `repeats`
-  // times from C++, seconds per call.
+  // times from C++, thread CPU seconds per call.
   m.def(
       "_time_edge_log_likelihood",
       [](const Observation& obs, const py::handle& points, const py::handle& normals,

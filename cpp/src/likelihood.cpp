@@ -16,61 +16,74 @@ constexpr double kPi = 3.14159265358979323846;
 constexpr double kProductLimit = 1e200;
 constexpr double kMaxEdgeFactor = 1e100;
 
-// Where the edge kernels read the padded maps: pointers to pixel (0, 0).
+// Where the edge kernels read the padded maps (both continuous, same
+// geometry): pixel (x, y) of the image is element (y + pad) * cols + x + pad.
 struct EdgeView {
-  const uint8_t* edge;
-  ptrdiff_t edge_step;  // bytes per padded row
-  const float* grad;    // (gx, gy) interleaved
-  ptrdiff_t grad_step;  // floats per padded row
+  const uint8_t* edge;  // 0/1
+  const float* grad;    // (gx, gy) interleaved: element i at grad[2 i]
+  int cols;             // padded width
   int width, height, pad;
 };
 
 EdgeView edge_view(const Observation& obs) {
-  const int p = obs.pad_px;
-  return {obs.edges_padded.ptr<uint8_t>(p) + p,
-          ptrdiff_t(obs.edges_padded.step[0]),
-          obs.grad_unit_padded.ptr<float>(p) + 2 * p,
-          ptrdiff_t(obs.grad_unit_padded.step[0] / sizeof(float)),
+  return {obs.edges_padded.ptr<uint8_t>(),
+          obs.grad_unit_padded.ptr<float>(),
+          obs.edges_padded.cols,
           obs.width,
           obs.height,
-          p};
+          obs.pad_px};
 }
 
+constexpr int kMaxSteps = 2 * kMaxSearchPx + 1;
+
 // Σ_m C exp(-(z_m - x_k)² / 2σ_e²) for one sample (Sec. 5 edge term), i.e.
-// p_k - 1. O(2W + 1) table lookups.
+// p_k - 1. Three passes over the 2W + 1 steps, each cheap: pixel offsets
+// (vectorisable), a bit per step that hits an edge (no data-dependent
+// branch), then a weight for each hit (typically a few).
 inline double edge_weight_sum(const EdgeView& v, const EdgeSample& s, int W, const double* w,
                               bool gate, double cos_tol) {
   const double x = s.x_px, y = s.y_px, nx = s.nx, ny = s.ny;
-  double sum = 0.0;
-  const auto agrees = [&](int ix, int iy) {
-    const float* g = v.grad + iy * v.grad_step + 2 * ix;
-    return std::abs(g[0] * nx + g[1] * ny) >= cos_tol;
-  };
+  const int steps = 2 * W + 1;
+  int32_t offset[kMaxSteps];
   // Fast path: both ends of the search line round into the padded map, so
   // every step in between does too (rounding is monotone along a line).
   const double lo = -v.pad - 0.5, hi_x = v.width + v.pad - 0.5, hi_y = v.height + v.pad - 0.5;
   const double xa = x - W * nx, xb = x + W * nx, ya = y - W * ny, yb = y + W * ny;
   if (xa >= lo && xa < hi_x && xb >= lo && xb < hi_x && ya >= lo && ya < hi_y && yb >= lo &&
       yb < hi_y) {
-    const double shift = v.pad + 0.5;  // makes the argument non-negative: truncation = floor
-    for (int k = -W; k <= W; ++k) {
-      const int ix = int(x + k * nx + shift) - v.pad;
-      const int iy = int(y + k * ny + shift) - v.pad;
-      if (!v.edge[iy * v.edge_step + ix]) continue;
-      if (gate && !agrees(ix, iy)) continue;
-      sum += w[k + W];
+    const double shift = v.pad + 0.5;  // padded coordinates; >= 0, so truncation = floor
+    for (int k = 0; k < steps; ++k) {
+      const double t = k - W;
+      offset[k] = int(y + t * ny + shift) * v.cols + int(x + t * nx + shift);
+    }
+  } else {
+    // Slow path (the line leaves the padded map, or non-finite input):
+    // bounds-check every step; outside the image there are no edges.
+    double sum = 0.0;
+    for (int k = 0; k < steps; ++k) {
+      const double px = x + (k - W) * nx, py = y + (k - W) * ny;
+      if (!(px >= -0.5 && px < v.width - 0.5 && py >= -0.5 && py < v.height - 0.5)) continue;
+      const ptrdiff_t i = ptrdiff_t(int(py + 0.5) + v.pad) * v.cols + int(px + 0.5) + v.pad;
+      if (!v.edge[i]) continue;
+      if (gate && std::abs(v.grad[2 * i] * nx + v.grad[2 * i + 1] * ny) < cos_tol) continue;
+      sum += w[k];
     }
     return sum;
   }
-  // Slow path (search line leaves the padded map, or non-finite input):
-  // bounds-check every step; outside the image there are no edges.
-  for (int k = -W; k <= W; ++k) {
-    const double px = x + k * nx, py = y + k * ny;
-    if (!(px >= -0.5 && px < v.width - 0.5 && py >= -0.5 && py < v.height - 0.5)) continue;
-    const int ix = int(px + 0.5), iy = int(py + 0.5);
-    if (!v.edge[iy * v.edge_step + ix]) continue;
-    if (gate && !agrees(ix, iy)) continue;
-    sum += w[k + W];
+  double sum = 0.0;
+  for (int first = 0; first < steps; first += 64) {
+    const int n = std::min(64, steps - first);
+    uint64_t hits = 0;
+    for (int k = 0; k < n; ++k) hits |= uint64_t(v.edge[offset[first + k]]) << k;
+    while (hits) {
+      const int k = first + __builtin_ctzll(hits);
+      hits &= hits - 1;
+      if (gate) {
+        const float* g = v.grad + 2 * ptrdiff_t(offset[k]);
+        if (std::abs(g[0] * nx + g[1] * ny) < cos_tol) continue;
+      }
+      sum += w[k];
+    }
   }
   return sum;
 }
