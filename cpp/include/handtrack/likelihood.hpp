@@ -141,7 +141,7 @@ double log_likelihood(const Observation& obs, const EdgeSample* samples, int sam
 // The silhouette of a mask (nonzero = inside) as sorted row spans.
 Silhouette spans_from_mask(const cv::Mat& mask);
 // Throws std::invalid_argument unless spans are sorted by (y, x_begin),
-// non-overlapping, non-empty and inside a width x height image.
+// non-overlapping, with 0 <= x_begin <= x_end <= width and 0 <= y < height.
 void validate_silhouette(const RowSpan* spans, int count, int width, int height);
 
 }  // namespace handtrack
