@@ -104,5 +104,6 @@ void bind_image_cues(py::module_& m);
 void bind_likelihood(py::module_& m);
 void bind_feasible_space(py::module_& m);
 void bind_nelder_mead(py::module_& m);
+void bind_tracker(py::module_& m);
 
 }  // namespace handtrack::bindings

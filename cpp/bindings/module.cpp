@@ -19,4 +19,5 @@ PYBIND11_MODULE(_core, m) {
   bind_likelihood(m);
   bind_feasible_space(m);
   bind_nelder_mead(m);
+  bind_tracker(m);
 }

@@ -142,9 +142,9 @@ void Projector::compute_outlines(ProjectedHand& out) const {
     const Solid& s = out.pose.solids[si];
     Outline& o = out.outlines[si];
     int n = 0;
-    bool behind = false;
+    double z_min = std::numeric_limits<double>::infinity();
     auto add = [&](const Eigen::Vector3d& p, int8_t cap) {
-      if (p.z() < config_.near_mm) behind = true;
+      z_min = std::min(z_min, p.z());
       pts[n++] = {camera_.project(p), p.z(), cap};
     };
     if (s.kind == Solid::Kind::kSlab) {
@@ -161,11 +161,12 @@ void Projector::compute_outlines(ProjectedHand& out) const {
       for (int i = 0; i < m; ++i) add(s.a + s.ra * (cos_[i] * e1 + sin_[i] * e2), 0);
       for (int i = 0; i < m; ++i) add(s.b + s.rb * (cos_[i] * e1 + sin_[i] * e2), 1);
     }
-    if (behind) {
+    if (z_min < config_.near_mm) {
       o.size = 0;
       continue;
     }
     convex_hull(pts.data(), n, o);
+    o.z_min_mm = z_min;
   }
 }
 
@@ -176,6 +177,23 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
   for (int si = 0; si < kNumSolids; ++si) {
     const Outline& o = out.outlines[si];
     const int n = samples_per_solid_[si];
+    // Solids that may cover part of this outline: bounding boxes overlap
+    // (1 px margin) and some part is nearer than this solid's farthest point.
+    std::array<int, kNumSolids> candidates;
+    int num_candidates = 0;
+    if (o.size >= 3) {
+      double z_max = 0;
+      for (int i = 0; i < o.size; ++i) z_max = std::max(z_max, o.depth_mm[i]);
+      for (int sj = 0; sj < kNumSolids; ++sj) {
+        const Outline& q = out.outlines[sj];
+        if (sj == si || q.size < 3 || q.x_min - 1 > o.x_max || q.x_max + 1 < o.x_min ||
+            q.y_min - 1 > o.y_max || q.y_max + 1 < o.y_min)
+          continue;
+        const bool neighbour = sj == parent[si] || parent[sj] == si;
+        if (!neighbour && q.z_min_mm >= z_max - config_.occlusion_tolerance_mm) continue;
+        candidates[num_candidates++] = sj;
+      }
+    }
     if (o.size < 3 || o.perimeter_px <= 0) {
       for (int j = 0; j < n; ++j, ++k)
         out.samples[k] = EdgeSample{0, 0, 0, 0, 0, int16_t(si), false};
@@ -204,16 +222,16 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
 
       bool hidden = false;
       const Eigen::Vector3d ray = camera_.ray(p.x(), p.y());
-      for (int sj = 0; sj < kNumSolids && !hidden; ++sj) {
-        if (sj == si) continue;
+      for (int c = 0; c < num_candidates && !hidden; ++c) {
+        const int sj = candidates[c];
         const Outline& q = out.outlines[sj];
-        if (q.size < 3 || p.x() < q.x_min - 1 || p.x() > q.x_max + 1 || p.y() < q.y_min - 1 ||
+        if (p.x() < q.x_min - 1 || p.x() > q.x_max + 1 || p.y() < q.y_min - 1 ||
             p.y() > q.y_max + 1)
           continue;
         const bool joint_cap = (cap == 0 && sj == parent[si]) || (cap == 1 && sj == child);
         if (joint_cap) {
           hidden = inside(q, p.x(), p.y());
-        } else {
+        } else if (q.z_min_mm < depth - config_.occlusion_tolerance_mm) {
           hidden = out.pose.solids[sj].entry_depth(ray) < depth - config_.occlusion_tolerance_mm;
         }
       }
@@ -241,79 +259,84 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       y_hi = std::max(y_hi, o.y_max);
     }
   if (!(y_lo <= y_hi)) return;
-  const int row0 = std::max(0, int(std::ceil(y_lo))), row1 = std::min(H - 1, int(std::floor(y_hi)));
+  const int row0 = std::max(0, int(std::ceil(y_lo)));
+  const int row1 = std::min(H - 1, int(std::floor(y_hi)));
   if (row0 > row1) return;
   const int rows = row1 - row0 + 1;
-  // Per row and solid: [x_begin, x_end) of pixel centres inside the polygon.
+  // Per row: up to one [x_begin, x_end) interval per solid, and their count.
   const size_t need = size_t(rows) * kNumSolids * 2;
   if (out.row_intervals.size() < need) out.row_intervals.resize(need);
-  if (int(out.row_lo.size()) < rows) {
+  if (out.row_count.size() < size_t(rows)) out.row_count.resize(rows);
+  if (out.row_lo.size() < size_t(rows)) {
     out.row_lo.resize(rows);
     out.row_hi.resize(rows);
   }
   int* iv = out.row_intervals.data();
+  int* count = out.row_count.data();
   double* lo = out.row_lo.data();
   double* hi = out.row_hi.data();
+  std::fill(count, count + rows, 0);
   constexpr double kInf = std::numeric_limits<double>::infinity();
-  // Row extents per solid, via each edge's crossings of the row centres.
+
   for (int si = 0; si < kNumSolids; ++si) {
     const Outline& o = out.outlines[si];
-    int* row_iv = iv + 2 * si;
-    if (o.size < 3) {
-      for (int r = 0; r < rows; ++r)
-        row_iv[r * 2 * kNumSolids] = row_iv[r * 2 * kNumSolids + 1] = 0;
-      continue;
-    }
+    if (o.size < 3) continue;
+    // This solid's rows (pixel centres y in [y_min, y_max]), relative to row0.
     const int r0 = std::max(row0, int(std::ceil(o.y_min))) - row0;
     const int r1 = std::min(row1, int(std::floor(o.y_max))) - row0;
-    for (int r = 0; r < rows; ++r) {
+    if (r0 > r1) continue;
+    for (int r = r0; r <= r1; ++r) {
       lo[r] = kInf;
       hi[r] = -kInf;
     }
+    // Each edge's crossings of the row centres give the row's extent.
     for (int e = 0; e < o.size; ++e) {
       const Eigen::Vector2d& a = o.px[e];
-      const Eigen::Vector2d& b = o.px[(e + 1) % o.size];
-      const double ya = std::min(a.y(), b.y()), yb = std::max(a.y(), b.y());
-      const int ea = std::max(r0, int(std::ceil(ya)) - row0),
-                eb = std::min(r1, int(std::floor(yb)) - row0);
+      const Eigen::Vector2d& b = o.px[e + 1 == o.size ? 0 : e + 1];
       const double dy = b.y() - a.y();
+      const int ea = std::max(r0, int(std::ceil(std::min(a.y(), b.y()))) - row0);
+      const int eb = std::min(r1, int(std::floor(std::max(a.y(), b.y()))) - row0);
+      if (ea > eb) continue;
+      if (std::abs(dy) < 1e-12) {  // horizontal edge lying on a row centre
+        lo[ea] = std::min(lo[ea], std::min(a.x(), b.x()));
+        hi[ea] = std::max(hi[ea], std::max(a.x(), b.x()));
+        continue;
+      }
+      const double slope = (b.x() - a.x()) / dy;
       for (int r = ea; r <= eb; ++r) {
-        const double y = r + row0;
-        const double x = std::abs(dy) > 1e-12 ? a.x() + (y - a.y()) * (b.x() - a.x()) / dy
-                                              : std::min(a.x(), b.x());
-        const double x2 = std::abs(dy) > 1e-12 ? x : std::max(a.x(), b.x());
-        lo[r] = std::min(lo[r], std::min(x, x2));
-        hi[r] = std::max(hi[r], std::max(x, x2));
+        const double x = a.x() + (r + row0 - a.y()) * slope;
+        lo[r] = std::min(lo[r], x);
+        hi[r] = std::max(hi[r], x);
       }
     }
-    for (int r = 0; r < rows; ++r) {
-      int xb = 0, xe = 0;
-      if (r >= r0 && r <= r1 && lo[r] <= hi[r]) {
-        // Pixel centres strictly inside or on the boundary.
-        xb = std::max(0, int(std::ceil(lo[r])));
-        xe = std::min(W, int(std::floor(hi[r])) + 1);
-        if (xe < xb) xe = xb;
-      }
-      row_iv[r * 2 * kNumSolids] = xb;
-      row_iv[r * 2 * kNumSolids + 1] = xe;
+    for (int r = r0; r <= r1; ++r) {
+      if (!(lo[r] <= hi[r])) continue;
+      // Pixel centres inside or on the boundary.
+      const int xb = std::max(0, int(std::ceil(lo[r])));
+      const int xe = std::min(W, int(std::floor(hi[r])) + 1);
+      if (xe <= xb) continue;
+      int* slot = iv + 2 * (size_t(r) * kNumSolids + count[r]++);
+      slot[0] = xb;
+      slot[1] = xe;
     }
   }
-  // Union of the intervals of each row (at most kNumSolids, insertion sort).
+  // Union of each row's intervals (insertion sort: at most kNumSolids).
   for (int r = 0; r < rows; ++r) {
+    const int n = count[r];
+    if (n == 0) continue;
     std::array<std::pair<int, int>, kNumSolids> a;
-    int n = 0;
-    for (int si = 0; si < kNumSolids; ++si) {
-      const int xb = iv[r * 2 * kNumSolids + 2 * si], xe = iv[r * 2 * kNumSolids + 2 * si + 1];
-      if (xe <= xb) continue;
-      int pos = n++;
-      while (pos > 0 && a[pos - 1].first > xb) {
+    const int* row = iv + 2 * size_t(r) * kNumSolids;
+    for (int i = 0; i < n; ++i) {
+      int pos = i;
+      while (pos > 0 && a[pos - 1].first > row[2 * i]) {
         a[pos] = a[pos - 1];
         --pos;
       }
-      a[pos] = {xb, xe};
+      a[pos] = {row[2 * i], row[2 * i + 1]};
     }
     for (int i = 0; i < n;) {
-      int xb = a[i].first, xe = a[i].second;
+      const int xb = a[i].first;
+      int xe = a[i].second;
       for (++i; i < n && a[i].first <= xe; ++i) xe = std::max(xe, a[i].second);
       out.silhouette.push_back(RowSpan{r + row0, xb, xe});
     }

@@ -42,6 +42,7 @@ struct Outline {
   std::array<int8_t, kMaxOutlineVertices> cap;        // 0 proximal, 1 distal, -1 slab corner
   double x_min = 0, x_max = 0, y_min = 0, y_max = 0;  // bounding box (px)
   double perimeter_px = 0;
+  double z_min_mm = 0;  // nearest point of the solid: it can hide nothing nearer
 };
 
 // Everything projection produces for one state. Reused across calls: after
@@ -53,7 +54,7 @@ struct ProjectedHand {
   Silhouette silhouette;  // clipped to the image
   int num_visible = 0;
   // Scratch for the silhouette: per row, each solid's interval and extents.
-  std::vector<int> row_intervals;
+  std::vector<int> row_intervals, row_count;
   std::vector<double> row_lo, row_hi;
 };
 

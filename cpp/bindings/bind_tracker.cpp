@@ -1,0 +1,153 @@
+// Bindings: HandEvaluator (the whole-state likelihood) and the batched
+// tracker stage. Type conversion, GIL release and argument checks only.
+#include "common.hpp"
+#include "handtrack/tracker.hpp"
+
+namespace handtrack::bindings {
+
+namespace {
+
+NelderMeadOptions stage_options(double eps, int max_iter, bool adaptive, int n,
+                                const FeasibleSpace* feasible) {
+  if (!(eps > 0) || max_iter < 1)
+    throw py::value_error("eps/max_iter: expected eps > 0 and max_iter >= 1");
+  NelderMeadOptions o;
+  o.coefficients =
+      adaptive ? NelderMeadCoefficients::adaptive(n) : NelderMeadCoefficients::standard();
+  o.eps = eps;
+  o.max_iter = max_iter;
+  o.feasible = feasible;
+  o.finger_offset = 0;
+  return o;
+}
+
+}  // namespace
+
+void bind_tracker(py::module_& m) {
+  py::class_<HandEvaluator>(m, "HandEvaluator",
+                            "log p(z | x) of whole states: projection + Sec. 5 likelihood.")
+      .def(py::init<const Projector&, const LikelihoodConfig&>(), py::arg("projector"),
+           py::arg("config") = LikelihoodConfig())
+      .def_property_readonly("projector", &HandEvaluator::projector)
+      .def(
+          "log_likelihood",
+          [](const HandEvaluator& e, const Observation& obs, const py::object& states,
+             int num_threads) {
+            auto arr = as_rows(states, kStateDim, "states");
+            Eigen::VectorXd out;
+            {
+              py::gil_scoped_release release;
+              out = e.log_likelihood(obs, rows_view(arr), num_threads);
+            }
+            return out;
+          },
+          py::arg("observation"), py::arg("states"), py::arg("num_threads") = 0,
+          "states (N, 26) -> log p(z | x) (N,), on all cores by default")
+      .def(
+          "parts",
+          [](const HandEvaluator& e, const Observation& obs, const py::object& state) {
+            auto arr = as_rows(state, kStateDim, "state");
+            if (arr.shape(0) != 1)
+              throw py::value_error("state: expected one state of shape (26,)");
+            HandModel::check_state(arr.data(), "state");
+            if (obs.width != e.projector().camera().width ||
+                obs.height != e.projector().camera().height)
+              throw py::value_error("observation: expected the camera's image size");
+            ProjectedHand ws;
+            return e.evaluate(obs, arr.data(), ws);
+          },
+          py::arg("observation"), py::arg("state"), "The likelihood's terms for one state")
+      .def(
+          "objective",
+          [](const HandEvaluator& e, const Observation& obs, const py::object& states) {
+            auto arr = as_rows(states, kStateDim, "states");
+            require_finite(arr, "states");
+            if (obs.width != e.projector().camera().width ||
+                obs.height != e.projector().camera().height)
+              throw py::value_error("observation: expected the camera's image size");
+            Eigen::VectorXd out(arr.shape(0));
+            {
+              py::gil_scoped_release release;
+              ProjectedHand ws;
+              for (py::ssize_t i = 0; i < arr.shape(0); ++i)
+                out[i] = e.objective(obs, arr.data() + i * kStateDim, ws);
+            }
+            return out;
+          },
+          py::arg("observation"), py::arg("states"),
+          "f(x) = -log p(z | x) plus the joint-limit penalty (what NM minimises)");
+
+  m.def(
+      "run_stage",
+      [](const HandEvaluator& e, const Observation& obs, const py::object& fixed_states,
+         const py::object& simplices, std::vector<int> free, bool two_stage,
+         const FeasibleSpace* feasible, double eps_discrete, double eps_continuous,
+         int max_iter_discrete, int max_iter_continuous, bool adaptive, int num_threads) {
+        auto fixed = as_rows(fixed_states, kStateDim, "fixed_states");
+        require_finite(fixed, "fixed_states");
+        auto s = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(simplices);
+        const py::ssize_t n = py::ssize_t(free.size());
+        if (!s || s.ndim() != 3 || s.shape(0) != fixed.shape(0) || s.shape(1) != n + 1 ||
+            s.shape(2) != n)
+          throw py::value_error("simplices: expected shape (" + std::to_string(fixed.shape(0)) +
+                                ", " + std::to_string(n + 1) + ", " + std::to_string(n) +
+                                "), got " + (s ? shape_str(s) : std::string("a non-array")));
+        require_finite(s, "simplices");
+        if (two_stage && feasible == nullptr)
+          throw py::value_error("feasible: two_stage needs a FeasibleSpace");
+        if (two_stage && feasible->dim() != n)
+          throw py::value_error("feasible: expected dimension " + std::to_string(n) + ", got " +
+                                std::to_string(feasible->dim()));
+        std::vector<RowMatrixXd> simp(size_t(s.shape(0)));
+        for (py::ssize_t i = 0; i < s.shape(0); ++i)
+          simp[size_t(i)] = Eigen::Map<const RowMatrixXd>(s.data() + i * (n + 1) * n, n + 1, n);
+        StageOptions o;
+        o.free = std::move(free);
+        o.two_stage = two_stage;
+        o.discrete = stage_options(eps_discrete, max_iter_discrete, adaptive, int(n), feasible);
+        o.continuous =
+            stage_options(eps_continuous, max_iter_continuous, adaptive, int(n), nullptr);
+        std::vector<StageResult> r;
+        {
+          py::gil_scoped_release release;
+          r = run_stage(e, obs, rows_view(fixed), simp, o, num_threads);
+        }
+        const py::ssize_t mm = py::ssize_t(r.size());
+        RowMatrixXd state(mm, kStateDim), best(mm, kStateDim);
+        Eigen::VectorXd ll(mm), bf(mm);
+        py::array_t<bool> conv(mm);
+        py::array_t<int64_t> nit(mm), nfev(mm);
+        for (py::ssize_t i = 0; i < mm; ++i) {
+          state.row(i) = r[size_t(i)].state.transpose();
+          best.row(i) = r[size_t(i)].best_state.transpose();
+          ll[i] = r[size_t(i)].log_likelihood;
+          bf[i] = r[size_t(i)].best_objective;
+          conv.mutable_at(i) = r[size_t(i)].converged;
+          nit.mutable_at(i) = r[size_t(i)].nit;
+          nfev.mutable_at(i) = r[size_t(i)].nfev;
+        }
+        py::dict d;
+        d["state"] = state;
+        d["best_state"] = best;
+        d["log_likelihood"] = ll;
+        d["best_objective"] = bf;
+        d["converged"] = conv;
+        d["nit"] = nit;
+        d["nfev"] = nfev;
+        return d;
+      },
+      py::arg("evaluator"), py::arg("observation"), py::arg("fixed_states"), py::arg("simplices"),
+      py::arg("free"), py::arg("two_stage") = false, py::arg("feasible") = nullptr,
+      py::arg("eps_discrete") = 1e-2, py::arg("eps_continuous") = 1e-4,
+      py::arg("max_iter_discrete") = 100, py::arg("max_iter_continuous") = 200,
+      py::arg("adaptive") = true, py::arg("num_threads") = 0,
+      R"doc(One tracker stage: M Nelder-Mead searches on all cores (GIL released).
+
+fixed_states (M, 26): each search's start; entries outside `free` stay fixed.
+simplices (M, n+1, n): initial simplices over the `free` entries.
+two_stage: NM^d (vertices snapped to `feasible`) then NM^c (Eq. 2); else NM^c only.
+Returns a dict: state (M, 26) Eq. 4 centroids, best_state, log_likelihood (M,)
+at the centroid, best_objective, converged (Eq. 3), nit, nfev.)doc");
+}
+
+}  // namespace handtrack::bindings

@@ -1,0 +1,65 @@
+#include "handtrack/evaluator.hpp"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "handtrack/error.hpp"
+
+namespace handtrack {
+
+HandEvaluator::HandEvaluator(const Projector& projector, const LikelihoodConfig& config)
+    : projector_(projector), likelihood_(config) {}
+
+LikelihoodParts HandEvaluator::evaluate(const Observation& obs, const double* state,
+                                        ProjectedHand& ws) const {
+  projector_.project(state, ws);
+  return likelihood_parts(obs, ws.samples.data(), int(ws.samples.size()), ws.silhouette.data(),
+                          int(ws.silhouette.size()), likelihood_);
+}
+
+double HandEvaluator::objective(const Observation& obs, const double* state,
+                                ProjectedHand& ws) const {
+  std::array<double, kStateDim> x;
+  double penalty = 0;
+  for (int i = 0; i < kStateDim; ++i) {
+    x[i] = std::clamp(state[i], dof_lower()[i], dof_upper()[i]);
+    const double d = state[i] - x[i];
+    penalty += d * d;
+  }
+  if (!std::isfinite(penalty)) return std::numeric_limits<double>::infinity();
+  projector_.project(x.data(), ws);
+  return -handtrack::log_likelihood(obs, ws.samples.data(), int(ws.samples.size()),
+                                    ws.silhouette.data(), int(ws.silhouette.size()), likelihood_) +
+         kLimitPenalty * penalty;
+}
+
+Eigen::VectorXd HandEvaluator::log_likelihood(const Observation& obs,
+                                              const ConstRowMatrixRef& states,
+                                              int num_threads) const {
+  require(states.cols() == kStateDim, "states", "shape (N, 26)",
+          "(" + std::to_string(states.rows()) + ", " + std::to_string(states.cols()) + ")");
+  require(obs.width == projector_.camera().width && obs.height == projector_.camera().height,
+          "observation",
+          "the camera's size " + std::to_string(projector_.camera().width) + "x" +
+              std::to_string(projector_.camera().height),
+          std::to_string(obs.width) + "x" + std::to_string(obs.height));
+  for (Eigen::Index i = 0; i < states.rows(); ++i)
+    HandModel::check_state(states.row(i).data(), "states");
+  Eigen::VectorXd out(states.rows());
+  const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
+#pragma omp parallel num_threads(threads) if (states.rows() > 8)
+  {
+    ProjectedHand ws;
+#pragma omp for schedule(dynamic, 16)
+    for (Eigen::Index i = 0; i < states.rows(); ++i)
+      out[i] = evaluate(obs, states.row(i).data(), ws).log_likelihood;
+  }
+  return out;
+}
+
+}  // namespace handtrack
