@@ -19,26 +19,28 @@ const std::array<std::string, kStateDim>& dof_names() {
 }
 
 // Anatomical ranges (degrees) after Cobos et al. 2008 and Lee & Kunii 1995,
-// widened a little so that real CyberGlove recordings fall inside.
+// widened where real CyberGlove recordings (../shared/data, 0.5-99.5
+// percentiles) go beyond them: glove calibration gain makes MCP flexion read
+// up to ~110 deg, the thumb CMC and IP read wide, the pinky spreads far.
 const std::array<double, kStateDim>& dof_lower() {
   static const std::array<double, kStateDim> lower = {
       -2 * M_PI,  -2 * M_PI,  -2 * M_PI,  -5000.0,    -5000.0,
-      1.0,        -30 * kDeg, -40 * kDeg, -20 * kDeg, -30 * kDeg,  // thumb
-      -30 * kDeg, -25 * kDeg, -10 * kDeg, -20 * kDeg,              // index
-      -30 * kDeg, -25 * kDeg, -10 * kDeg, -20 * kDeg,              // middle
-      -30 * kDeg, -25 * kDeg, -10 * kDeg, -20 * kDeg,              // ring
-      -30 * kDeg, -25 * kDeg, -10 * kDeg, -20 * kDeg};             // pinky
+      1.0,        -60 * kDeg, -40 * kDeg, -35 * kDeg, -45 * kDeg,  // thumb
+      -40 * kDeg, -25 * kDeg, -20 * kDeg, -20 * kDeg,              // index
+      -40 * kDeg, -25 * kDeg, -20 * kDeg, -20 * kDeg,              // middle
+      -40 * kDeg, -25 * kDeg, -20 * kDeg, -20 * kDeg,              // ring
+      -40 * kDeg, -45 * kDeg, -20 * kDeg, -20 * kDeg};             // pinky
   return lower;
 }
 
 const std::array<double, kStateDim>& dof_upper() {
   static const std::array<double, kStateDim> upper = {
       2 * M_PI,   2 * M_PI,  2 * M_PI,   5000.0,     5000.0,
-      20000.0,    70 * kDeg, 60 * kDeg,  90 * kDeg,  100 * kDeg,  // thumb
-      100 * kDeg, 35 * kDeg, 120 * kDeg, 100 * kDeg,              // index
-      100 * kDeg, 35 * kDeg, 120 * kDeg, 100 * kDeg,              // middle
-      100 * kDeg, 35 * kDeg, 120 * kDeg, 100 * kDeg,              // ring
-      100 * kDeg, 45 * kDeg, 120 * kDeg, 100 * kDeg};             // pinky
+      20000.0,    80 * kDeg, 60 * kDeg,  90 * kDeg,  100 * kDeg,  // thumb
+      110 * kDeg, 35 * kDeg, 130 * kDeg, 100 * kDeg,              // index
+      110 * kDeg, 35 * kDeg, 130 * kDeg, 100 * kDeg,              // middle
+      110 * kDeg, 35 * kDeg, 130 * kDeg, 100 * kDeg,              // ring
+      110 * kDeg, 60 * kDeg, 130 * kDeg, 100 * kDeg};             // pinky
   return upper;
 }
 
