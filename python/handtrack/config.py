@@ -1,0 +1,177 @@
+"""All tracker knobs in one place, with the paper's defaults; loadable from JSON."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from . import _core
+
+
+@dataclass
+class TrackerConfig:
+    """Configuration of the MCNM tracker and of the CONDENSATION baseline.
+
+    Angles in degrees and lengths in mm where the name says so.
+    """
+
+    method: str = "mcnm"  # "mcnm" or "condensation"
+    # --- MCNM (Sec. 4, 5): 30 finger simplices, 10 global simplices ---
+    finger_simplices: int = 30
+    global_simplices: int = 10
+    max_alternations: int = 3  # global stage + finger stage, repeated
+    alternation_tol_mm: float = 1.0  # stop when the estimate's keypoints move less (mean)
+    global_step_rot_deg: float = 4.0  # initial simplex size over g
+    global_step_trans_mm: float = 6.0
+    global_step_depth_mm: float = 12.0
+    finger_neighbours: int = 48  # k nearest samples of Psi for the local manifold
+    finger_step_scale: float = 1.0  # initial finger simplex, in local standard deviations
+    finger_min_step_deg: float = 2.0
+    eps_discrete: float = 1e-3  # Eq. 3 for NM^d (rad^2 summed over vertices)
+    eps_continuous: float = 1e-5  # Eq. 3 for NM^c (stricter, Sec. 3.2)
+    eps_global: float = 1e-3  # Eq. 3 for the global search (mixed rad / mm units)
+    max_iter_discrete: int = 40
+    max_iter_continuous: int = 60
+    max_iter_global: int = 60
+    adaptive_coefficients: bool = True  # Gao & Han's NM coefficients for high dimension
+    weight_temperature: float = 1.0  # particle weights are p(z|x)^(1/T)
+    predict_velocity: bool = False  # damped constant-velocity prediction of g (beyond the paper)
+    velocity_damping: float = 0.7
+    use_feasible_space: bool = True  # False: the "without Psi" ablation (NM^c over theta)
+    two_stage: bool = True  # False: the "NM^c only" ablation (continuous search from Psi starts)
+    estimate: str = "best"  # "best" particle or weighted "mean" (rotations averaged properly)
+    # --- CONDENSATION baseline ---
+    condensation_particles: int = 5000
+    condensation_rot_deg: float = 2.0
+    condensation_trans_mm: float = 4.0
+    condensation_depth_mm: float = 8.0
+    condensation_finger_deg: float = 4.0
+    # --- observation model ---
+    num_samples: int = 200  # K edge samples
+    foreground: str = "skin"  # "skin" (learned from frame 0) or "mog2"
+    likelihood: dict = field(default_factory=dict)  # LikelihoodConfig fields
+    cues: dict = field(default_factory=dict)  # CueConfig fields
+    # --- track quality ---
+    lost_quality: float = 0.5  # quality (silhouette Dice, 0..1) below this: lost
+    threads: int = 0  # 0: all cores
+    glove_data: str | None = (
+        None  # folder of glove recordings (None: bundled search, else synthetic)
+    )
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        def check(cond, name, expected):
+            if not cond:
+                raise ValueError(f"config: {name} must be {expected}, got {getattr(self, name)!r}")
+
+        check(self.method in ("mcnm", "condensation"), "method", "'mcnm' or 'condensation'")
+        check(self.estimate in ("best", "mean"), "estimate", "'best' or 'mean'")
+        check(self.foreground in ("skin", "mog2"), "foreground", "'skin' or 'mog2'")
+        for name in (
+            "finger_simplices",
+            "global_simplices",
+            "max_alternations",
+            "finger_neighbours",
+            "max_iter_discrete",
+            "max_iter_continuous",
+            "max_iter_global",
+            "condensation_particles",
+        ):
+            v = getattr(self, name)
+            check(
+                isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1_000_000,
+                name,
+                "a positive integer",
+            )
+        check(self.finger_neighbours >= 2, "finger_neighbours", "at least 2")
+        for name in (
+            "alternation_tol_mm",
+            "global_step_rot_deg",
+            "global_step_trans_mm",
+            "global_step_depth_mm",
+            "finger_step_scale",
+            "finger_min_step_deg",
+            "eps_discrete",
+            "eps_continuous",
+            "eps_global",
+            "weight_temperature",
+            "condensation_rot_deg",
+            "condensation_trans_mm",
+            "condensation_depth_mm",
+            "condensation_finger_deg",
+        ):
+            v = getattr(self, name)
+            check(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 1e6,
+                name,
+                "a positive number",
+            )
+        check(0 <= self.velocity_damping <= 1, "velocity_damping", "in [0, 1]")
+        check(0 <= self.lost_quality <= 1, "lost_quality", "in [0, 1]")
+        check(
+            isinstance(self.num_samples, int) and 64 <= self.num_samples <= 5000,
+            "num_samples",
+            "an integer in [64, 5000]",
+        )
+        check(
+            isinstance(self.threads, int) and self.threads >= 0, "threads", "a non-negative integer"
+        )
+        check(
+            isinstance(self.likelihood, dict), "likelihood", "an object of LikelihoodConfig fields"
+        )
+        check(isinstance(self.cues, dict), "cues", "an object of CueConfig fields")
+        self.likelihood_config()  # validates the field names and values
+        self.cue_config()
+
+    def likelihood_config(self) -> _core.LikelihoodConfig:
+        return _apply(_core.LikelihoodConfig(), self.likelihood, "likelihood")
+
+    def cue_config(self) -> _core.CueConfig:
+        return _apply(_core.CueConfig(), self.cues, "cues")
+
+    def projection_config(self) -> _core.ProjectionConfig:
+        p = _core.ProjectionConfig()
+        p.num_samples = self.num_samples
+        return p
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "config") -> TrackerConfig:
+        if not isinstance(d, dict):
+            raise ValueError(f"{source}: expected a JSON object")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"{source}: unknown key(s) {', '.join(unknown)}")
+        try:
+            return cls(**d)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{source}: {e}") from None
+
+    @classmethod
+    def from_file(cls, path) -> TrackerConfig:
+        from .io import read_json
+
+        return cls.from_dict(read_json(path, "config file"), source=str(path))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes) -> TrackerConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _apply(obj, fields: dict, what: str):
+    for k, v in fields.items():
+        if k.startswith("_") or not hasattr(obj, k):
+            raise ValueError(f"config: unknown {what} field {k!r}")
+        try:
+            setattr(obj, k, v)
+        except TypeError:
+            raise ValueError(f"config: {what}.{k} has the wrong type: {v!r}") from None
+    if hasattr(obj, "validate"):
+        try:
+            obj.validate()
+        except ValueError as e:
+            raise ValueError(f"config: {what}: {e}") from None
+    return obj

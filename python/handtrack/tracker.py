@@ -1,0 +1,306 @@
+"""The Monte Carlo Nelder-Mead simplex tracker (Lin, Wu & Huang, Sec. 4-5).
+
+Python keeps the particle set {s, pi}; every search stage is one batched C++
+call (``_core.run_stage``) that runs all simplices of the stage on all cores.
+
+One frame:
+  1. global stage: draw ``global_simplices`` particles by weight; around each,
+     a random simplex over g (6-D); continuous NM over g with theta fixed;
+  2. finger stage: draw ``finger_simplices`` particles, each taking a global
+     pose from the global stage's results (by their weights) and its theta
+     from the particle set; the initial simplex follows the local principal
+     directions of Psi around theta (the importance function); two-stage
+     NM^d -> NM^c over theta with g fixed (Eq. 2);
+  3. repeat 1-2 until the estimate moves less than ``alternation_tol_mm``;
+  new particles = Eq. 4 centroids; weight = p(z|x) if converged, else 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from . import _core
+from .config import TrackerConfig
+from .model import DOF_LOWER, DOF_UPPER, Camera, HandModel
+from .resampling import normalised_weights, systematic_resample
+
+GLOBAL = list(range(6))
+FINGERS = list(range(6, 26))
+
+
+@dataclass
+class FrameEstimate:
+    """What the tracker says about one frame."""
+
+    state: np.ndarray  # (26,)
+    log_likelihood: float
+    quality: float  # silhouette Dice of the estimate, 0..1
+    lost: bool
+    nfev: int  # likelihood evaluations this frame
+    parts: object  # LikelihoodParts of the estimate
+
+
+def average_states(states: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Weighted mean of states (N, 26): rotations averaged as quaternions (Markley's
+    method via scipy), translation and angles arithmetically."""
+    w = np.asarray(weights, float)
+    w = w / w.sum()
+    out = np.einsum("n,nd->d", w, states)
+    out[0:3] = Rotation.from_rotvec(states[:, 0:3]).mean(weights=w).as_rotvec()
+    return out
+
+
+def _local_directions(samples: np.ndarray, min_std: float) -> tuple[np.ndarray, np.ndarray]:
+    """Principal directions (20, 20, rows) and standard deviations (20,) of a neighbourhood."""
+    c = samples - samples.mean(axis=0)
+    _, s, vt = np.linalg.svd(c, full_matrices=True)
+    std = np.zeros(vt.shape[0])
+    std[: len(s)] = s / np.sqrt(max(len(samples) - 1, 1))
+    return vt, np.maximum(std, min_std)
+
+
+class Tracker:
+    """MCNM tracker (``config.method == "mcnm"``) or the CONDENSATION baseline.
+
+    >>> tracker = Tracker(model, camera, config, feasible_space, seed=0)
+    >>> tracker.initialise(first_frame_bgr, init_state)
+    >>> for frame in frames: estimate = tracker.step(frame)
+    """
+
+    def __init__(
+        self,
+        model: HandModel,
+        camera: Camera,
+        config: TrackerConfig | None = None,
+        feasible: _core.FeasibleSpace | None = None,
+        seed: int = 0,
+    ):
+        self.config = config = config or TrackerConfig()
+        config.validate()
+        self.model, self.camera = model, camera
+        self.projector = _core.Projector(model, camera, config.projection_config())
+        self.evaluator = _core.HandEvaluator(self.projector, config.likelihood_config())
+        self.cues = config.cue_config()
+        if config.method == "mcnm" and feasible is None:
+            raise ValueError(
+                "feasible: the MCNM tracker needs a FeasibleSpace (see build_feasible_space)"
+            )
+        if feasible is not None and feasible.dim != 20:
+            raise ValueError(f"feasible: expected 20 finger angles per sample, got {feasible.dim}")
+        self.feasible = feasible
+        self.rng = np.random.default_rng(seed)
+        self.skin = None
+        self.background = None
+        self.particles = None  # (N, 26)
+        self.log_weights = None  # (N,)
+        self.history: list[np.ndarray] = []
+
+    # ---- observation ----------------------------------------------------------
+    def _check_frame(self, frame: np.ndarray) -> np.ndarray:
+        frame = np.ascontiguousarray(frame)
+        if frame.dtype != np.uint8 or frame.ndim != 3 or frame.shape[2] != 3:
+            raise ValueError(
+                f"frame: expected a BGR uint8 (H, W, 3) image, got {frame.dtype} {frame.shape}"
+            )
+        if frame.shape[:2] != (self.camera.height, self.camera.width):
+            raise ValueError(
+                f"frame: camera is {self.camera.width}x{self.camera.height} but the frame is "
+                f"{frame.shape[1]}x{frame.shape[0]}"
+            )
+        return frame
+
+    def observe(self, frame: np.ndarray) -> _core.Observation:
+        frame = self._check_frame(frame)
+        if self.config.foreground == "mog2":
+            fg = self.background.apply(frame, self.cues)
+            return _core.Observation.from_frame(frame, foreground=fg, config=self.cues)
+        return _core.Observation.from_frame(frame, config=self.cues, skin=self.skin)
+
+    def learn_appearance(self, frame: np.ndarray, state: np.ndarray) -> None:
+        """Learn the skin model from ``frame`` with the model silhouette of ``state`` as the
+        label; a band around the outline is left out (it mixes hand and background)."""
+        frame = self._check_frame(frame)
+        sil = self.projector.silhouette(state)
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
+        inner = cv2.erode(sil, kernel)
+        outer = cv2.dilate(sil, kernel, iterations=2)
+        valid = ((inner > 0) | (outer == 0)).astype(np.uint8)
+        self.skin = _core.SkinModel()
+        self.skin.learn(frame, inner, valid=valid)
+
+    # ---- tracking ---------------------------------------------------------------
+    def initialise(self, frame: np.ndarray, state: np.ndarray) -> None:
+        """Start from a known state on ``frame`` (frame 0): learn the appearance, set
+        every particle to the state."""
+        state = np.asarray(state, dtype=float)
+        if state.shape != (26,) or not np.all(np.isfinite(state)):
+            raise ValueError(f"state: expected 26 finite values, got shape {state.shape}")
+        state = np.clip(state, DOF_LOWER, DOF_UPPER)
+        if self.config.foreground == "skin":
+            self.learn_appearance(frame, state)
+        else:
+            self.background = _core.BackgroundSubtractor.mog2()
+        n = (
+            self.config.finger_simplices
+            if self.config.method == "mcnm"
+            else self.config.condensation_particles
+        )
+        self.particles = np.repeat(state[None], n, axis=0)
+        self.log_weights = np.zeros(n)
+        self.history = [state.copy()]
+
+    def step(self, frame: np.ndarray) -> FrameEstimate:
+        if self.particles is None:
+            raise RuntimeError("call initialise() before step()")
+        obs = self.observe(frame)
+        if self.config.predict_velocity and len(self.history) >= 2:
+            self._predict()
+        if self.config.method == "mcnm":
+            nfev = self._mcnm(obs)
+        else:
+            nfev = self._condensation(obs)
+        est = self._estimate()
+        parts = self.evaluator.parts(obs, est)
+        denom = obs.foreground_count + parts.model_area_px
+        quality = 1.0 - parts.xor_px / denom if denom > 0 else 0.0
+        self.history.append(est.copy())
+        self.history = self.history[-3:]
+        return FrameEstimate(
+            state=est,
+            log_likelihood=parts.log_likelihood,
+            quality=float(quality),
+            lost=bool(quality < self.config.lost_quality),
+            nfev=int(nfev),
+            parts=parts,
+        )
+
+    def _predict(self) -> None:
+        """Damped constant velocity on the global pose (applied to every particle)."""
+        a, b = self.history[-2], self.history[-1]
+        d = self.config.velocity_damping
+        dt = d * (b[3:6] - a[3:6])
+        dr = Rotation.from_rotvec(b[0:3]) * Rotation.from_rotvec(a[0:3]).inv()
+        dr = Rotation.from_rotvec(d * dr.as_rotvec())
+        self.particles[:, 3:6] += dt
+        self.particles[:, 0:3] = (dr * Rotation.from_rotvec(self.particles[:, 0:3])).as_rotvec()
+
+    def _estimate(self) -> np.ndarray:
+        if self.config.estimate == "best":
+            return self.particles[int(np.argmax(self.log_weights))].copy()
+        w = normalised_weights(self.log_weights, self.config.weight_temperature)
+        return np.clip(average_states(self.particles, w), DOF_LOWER, DOF_UPPER)
+
+    def _draw(self, n: int, log_weights: np.ndarray) -> np.ndarray:
+        w = normalised_weights(log_weights, self.config.weight_temperature)
+        return systematic_resample(w, self.rng, n)
+
+    def _global_simplices(self, starts: np.ndarray) -> np.ndarray:
+        """(M, 26) -> (M, 7, 6): a randomly rotated right-angled simplex per start
+        ("stochastic" NM over g, Sec. 5), scaled per DOF."""
+        c = self.config
+        steps = np.radians([c.global_step_rot_deg] * 3).tolist() + [
+            c.global_step_trans_mm,
+            c.global_step_trans_mm,
+            c.global_step_depth_mm,
+        ]
+        steps = np.asarray(steps)
+        m = len(starts)
+        q, r = np.linalg.qr(self.rng.standard_normal((m, 6, 6)))
+        q *= np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]  # uniform random rotations
+        simplices = np.repeat(starts[:, None, :6], 7, axis=1)
+        simplices[:, 1:, :] += np.transpose(q, (0, 2, 1)) * steps
+        return simplices
+
+    def _finger_simplices(self, starts: np.ndarray) -> np.ndarray:
+        """(M, 26) -> (M, 21, 20): vertices along the local principal directions of Psi
+        around each particle's theta (the importance function of Wu et al. [13])."""
+        c = self.config
+        m = len(starts)
+        theta = starts[:, 6:]
+        min_std = np.radians(c.finger_min_step_deg)
+        simplices = np.repeat(theta[:, None, :], 21, axis=1)
+        if self.feasible is not None:
+            idx, _ = self.feasible.knn(theta, c.finger_neighbours)
+            samples = np.asarray(self.feasible.samples)
+        for i in range(m):
+            if self.feasible is not None:
+                vt, std = _local_directions(samples[idx[i]], min_std)
+            else:
+                vt, std = np.eye(20), np.full(20, np.radians(8.0))
+            signs = self.rng.choice([-1.0, 1.0], size=20)
+            simplices[i, 1:, :] += (signs * std * c.finger_step_scale)[:, None] * vt
+        return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
+
+    def _run(self, obs, starts, simplices, free, two_stage):
+        c = self.config
+        return _core.run_stage(
+            self.evaluator,
+            obs,
+            starts,
+            simplices,
+            free,
+            two_stage=two_stage,
+            feasible=self.feasible if two_stage else None,
+            eps_discrete=c.eps_discrete,
+            eps_continuous=c.eps_continuous if free == FINGERS else c.eps_global,
+            max_iter_discrete=c.max_iter_discrete,
+            max_iter_continuous=c.max_iter_continuous if free == FINGERS else c.max_iter_global,
+            adaptive=c.adaptive_coefficients,
+            num_threads=c.threads,
+        )
+
+    def _mcnm(self, obs) -> int:
+        c = self.config
+        nfev = 0
+        particles, log_w = self.particles, self.log_weights
+        previous = None
+        for _ in range(c.max_alternations):
+            # Global motion: continuous stochastic NM over g, theta fixed.
+            starts = particles[self._draw(c.global_simplices, log_w)]
+            g = self._run(obs, starts, self._global_simplices(starts), GLOBAL, False)
+            nfev += int(g["nfev"].sum())
+            g_logw = np.where(g["converged"], g["log_likelihood"], -np.inf)
+            if not np.isfinite(g_logw).any():
+                g_logw = g["log_likelihood"]
+            # Finger articulation: two-stage NM over theta, g fixed (Eq. 2).
+            starts = particles[self._draw(c.finger_simplices, log_w)].copy()
+            starts[:, :6] = g["state"][self._draw(c.finger_simplices, g_logw), :6]
+            two_stage = c.two_stage and c.use_feasible_space
+            f = self._run(obs, starts, self._finger_simplices(starts), FINGERS, two_stage)
+            nfev += int(f["nfev"].sum())
+            # Sec. 4: new particle = Eq. 4 centroid; weight p(z|x) if converged, else 0.
+            particles = f["state"]
+            log_w = np.where(f["converged"], f["log_likelihood"], -np.inf)
+            if not np.isfinite(log_w).any():
+                log_w = f["log_likelihood"]
+            est = particles[int(np.argmax(log_w))]
+            kp = self.model.keypoints(est)
+            if (
+                previous is not None
+                and np.linalg.norm(kp - previous, axis=1).mean() < c.alternation_tol_mm
+            ):
+                break
+            previous = kp
+        self.particles, self.log_weights = particles, log_w
+        return nfev
+
+    def _condensation(self, obs) -> int:
+        """CONDENSATION (Isard & Blake): resample, predict with noise, weight."""
+        c = self.config
+        n = c.condensation_particles
+        idx = self._draw(n, self.log_weights)
+        x = self.particles[idx].copy()
+        sigma = np.array(
+            [np.radians(c.condensation_rot_deg)] * 3
+            + [c.condensation_trans_mm, c.condensation_trans_mm, c.condensation_depth_mm]
+            + [np.radians(c.condensation_finger_deg)] * 20
+        )
+        x += self.rng.standard_normal(x.shape) * sigma
+        x = np.clip(x, DOF_LOWER, DOF_UPPER)
+        self.particles = x
+        self.log_weights = self.evaluator.log_likelihood(obs, x, num_threads=c.threads)
+        return n
