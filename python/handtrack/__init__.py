@@ -12,9 +12,12 @@ from ._core import (
     Observation,
     SkinModel,
 )
+from .bvh import BvhWriter, write_bvh
 from .calibration import FitResult, fit_to_keypoints
 from .cues import load_skin_model, save_skin_model
 from .feasible import FeasibleSpace, build_feasible_space
+from .frames import FrameSource
+from .metrics import evaluate_track, plot_angles
 from .model import (
     DOF_LOWER,
     DOF_NAMES,
@@ -36,6 +39,8 @@ from .optimize import (
     nelder_mead_batch,
     two_stage_nelder_mead_batch,
 )
+from .results import AnglesCsvWriter, ResultWriter, frame_record, read_result
+from .video import OverlayVideoWriter
 
 __version__ = "0.1.0"
 
@@ -76,4 +81,15 @@ __all__ = [
     "STATE_DIM",
     "fit_to_keypoints",
     "rest_state",
+    # tracker input and outputs
+    "AnglesCsvWriter",
+    "BvhWriter",
+    "FrameSource",
+    "OverlayVideoWriter",
+    "ResultWriter",
+    "evaluate_track",
+    "frame_record",
+    "plot_angles",
+    "read_result",
+    "write_bvh",
 ]
