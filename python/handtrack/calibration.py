@@ -159,3 +159,58 @@ def fit_to_keypoints(
             x[free] = sol.x
     err = np.linalg.norm(model.keypoints(x) - kp, axis=1)
     return FitResult(state=x, shape=shape, model=model, residual_mm=err)
+
+
+def fit_to_keypoints_2d(
+    keypoints_2d_px, camera, hand_length_mm: float = 185.0, shape: HandShape | None = None
+) -> FitResult:
+    """Fit pose and angles to 21 2-D keypoints (MediaPipe order, pixels) with an assumed
+    hand size: what an off-the-shelf detector gives on frame 0 of any video.
+
+    Depth comes from the apparent palm size; the palm-facing / back-facing ambiguity
+    and the in-plane rotation are resolved by trying several starts and keeping the
+    one with the smallest reprojection error (bounded least squares over all 26
+    DOFs). ``residual_mm`` of the result holds the reprojection error in *pixels*.
+    """
+    kp = np.asarray(keypoints_2d_px, dtype=float)
+    if kp.shape != (21, 2):
+        raise ValueError(f"keypoints_2d_px: expected shape (21, 2), got {kp.shape}")
+    if not np.all(np.isfinite(kp)):
+        raise ValueError("keypoints_2d_px: expected finite values, got NaN or inf")
+    shape = shape or HandShape(float(hand_length_mm))
+    model = HandModel(shape)
+    palm_px = np.linalg.norm(kp[9] - kp[0])
+    if palm_px < 2:
+        raise ValueError("keypoints_2d_px: wrist and middle MCP coincide")
+    palm_mm = np.linalg.norm(shape.base_mm[2])
+    z = float(np.clip(camera.fx * palm_mm / palm_px, 50, 5000))
+    ray = np.array([(kp[0, 0] - camera.cx) / camera.fx, (kp[0, 1] - camera.cy) / camera.fy, 1.0])
+    wrist = ray * z
+    # In-plane direction of the fingers (image) gives the rotation about the optical axis.
+    d = kp[9] - kp[0]
+    lo, hi = DOF_LOWER.copy(), DOF_UPPER.copy()
+    lo[0:3], hi[0:3] = -4 * np.pi, 4 * np.pi
+
+    def residual(v):
+        return (camera.project(model.keypoints(v)) - kp).ravel()
+
+    best = None
+    for flip in (0.0, np.pi):  # back of the hand / palm towards the camera
+        # Hand +y onto the image direction d; +z away from (flip=0) or towards the camera.
+        y = np.array([d[0], d[1], 0.0]) / np.linalg.norm(d)
+        zc = np.array([0.0, 0.0, 1.0 if flip == 0 else -1.0])
+        x = np.cross(y, zc)
+        R = np.column_stack([x, y, zc])
+        for tilt in (-0.5, 0.0, 0.5):
+            Rt = Rotation.from_matrix(R) * Rotation.from_euler("x", tilt)
+            v = np.zeros(26)
+            v[0:3] = Rt.as_rotvec()
+            v[3:6] = wrist
+            v[6:] = np.clip(0.2, lo[6:], hi[6:])
+            sol = least_squares(residual, v, bounds=(lo, hi), x_scale="jac", max_nfev=400)
+            if best is None or sol.cost < best.cost:
+                best = sol
+    x = best.x
+    x[0:3] = Rotation.from_rotvec(x[0:3]).as_rotvec()
+    err = np.linalg.norm(residual(x).reshape(21, 2), axis=1)
+    return FitResult(state=x, shape=shape, model=model, residual_mm=err)

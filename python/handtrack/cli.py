@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import cli_synth, cli_track
+
 
 class UserError(Exception):
     """A problem with the user's input: reported without a traceback."""
@@ -80,15 +82,11 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="synthesise a short sequence, track it, write video and plot")
     d.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder")
     d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--frames", type=int, default=60)
+    d.add_argument("--frames", type=int, default=60, help="length of the demo sequence")
     d.set_defaults(func=cmd_demo)
 
-    for mod in ("cli_synth", "cli_track"):
-        try:
-            m = __import__(f"handtrack.{mod}", fromlist=["add_parser"])
-        except ImportError:
-            continue
-        m.add_parser(sub)
+    cli_track.add_parser(sub)
+    cli_synth.add_parser(sub)
     return p
 
 

@@ -1,27 +1,49 @@
-"""``handtrack demo``: the bundled default job."""
+"""``handtrack demo``: the bundled default job.
+
+Synthesises the paper-like sequence (fingers bend and extend while the hand
+moves across a cluttered background), tracks it with the MCNM tracker, and
+writes the overlay video, result.json, angles.csv, a BVH file and a plot of
+tracked against ground-truth joint angles, then prints the accuracy.
+"""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
-import cv2
-import numpy as np
+from .config import TrackerConfig
+from .metrics import evaluate_track, plot_angles
+from .model import Camera
+from .pipeline import track
+from .synth import make_sequence
 
-from .model import Camera, HandModel, Projector, rest_state
-from .overlay import draw_model
 
-
-def run_demo(out: Path, seed: int = 0, frames: int = 60) -> int:
-    """Render the model through a short finger motion and write the overlays."""
+def run_demo(out: Path, seed: int = 0, frames: int = 60, sequence: str = "paper") -> int:
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cam = Camera(320, 240, 300.0, 300.0, 159.5, 119.5)
-    proj = Projector(HandModel(), cam)
-    rng = np.random.default_rng(seed)
-    bg = rng.integers(30, 90, size=(240, 320, 3), dtype=np.uint8)
-    for i in range(frames):
-        x = rest_state((10 * np.sin(i / 10), -60, 520), rotation=(0, np.pi, 0))
-        flex = 0.5 * (1 - np.cos(2 * np.pi * i / frames))
-        x[6:] = flex * np.tile([0.6, 0.0, 1.0, 0.7], 5)
-        cv2.imwrite(str(out / f"frame_{i:04d}.png"), draw_model(bg, proj, x))
-    print(f"wrote {frames} overlay frames to {out}")
+    seq = out / "sequence"
+    print(f"demo: rendering {frames} frames of the '{sequence}' sequence into {seq}")
+    make_sequence(sequence, seq, n_frames=frames, seed=seed)
+    result = out / "result.json"
+    summary = track(
+        seq / "frames",
+        seq / "camera.json",
+        seq / "init.json",
+        result,
+        config=TrackerConfig(),
+        seed=seed,
+        overlay_path=out / "overlay.mp4",
+        csv_path=out / "angles.csv",
+        bvh_path=out / "motion.bvh",
+    )
+    camera = Camera.from_json(seq / "camera.json")
+    _, stats = evaluate_track(result, seq / "gt.json", camera)
+    plot_angles(result, seq / "gt.json", out / "angles.png", title=f"handtrack demo: {sequence}")
+    (out / "accuracy.json").write_text(json.dumps(stats, indent=2, default=float) + "\n")
+    print(
+        f"demo: {summary.frames} frames at {summary.fps:.1f} frames/s; mean 2-D error "
+        f"{stats['mean_px']:.2f} px, 3-D {stats['mean_mm']:.1f} mm, angles "
+        f"{stats['mean_angle_deg']:.1f} deg, {stats['lost_frames']} lost frames"
+    )
+    print(f"demo: wrote {out}/overlay.mp4, angles.png, result.json, angles.csv, motion.bvh")
     return 0

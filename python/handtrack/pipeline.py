@@ -1,0 +1,223 @@
+"""Track a video end to end: inputs -> tracker -> result.json (+ CSV, BVH, overlay video).
+
+This is what ``handtrack track`` runs; scripts can call :func:`track` directly.
+"""
+
+from __future__ import annotations
+
+import time
+from contextlib import ExitStack
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .calibration import FitResult, fit_to_keypoints, fit_to_keypoints_2d
+from .config import TrackerConfig
+from .feasible import build_feasible_space
+from .frames import FrameSource
+from .glove import default_data_dir
+from .io import read_init
+from .model import KEYPOINT_NAMES, Camera
+from .results import AnglesCsvWriter, ResultWriter, frame_record
+from .tracker import Tracker
+
+
+@dataclass
+class TrackSummary:
+    frames: int
+    seconds: float
+    lost_frames: int
+    mean_quality: float
+    evaluations: int
+    interrupted: bool = False
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.seconds if self.seconds > 0 else 0.0
+
+    def to_dict(self) -> dict:
+        return {
+            "frames_tracked": self.frames,
+            "seconds": round(self.seconds, 3),
+            "tracking_fps": round(self.fps, 3),
+            "lost_frames": self.lost_frames,
+            "mean_quality": round(self.mean_quality, 4),
+            "likelihood_evaluations": self.evaluations,
+        }
+
+
+def initial_fit(init: dict, camera: Camera, hand_length_mm: float = 185.0) -> FitResult:
+    """The frame-0 model and state from an init.json dict (3-D or 2-D keypoints)."""
+    if "keypoints_3d_mm" in init:
+        return fit_to_keypoints(init["keypoints_3d_mm"])
+    length = init.get("hand_length_mm", hand_length_mm)
+    return fit_to_keypoints_2d(init["keypoints_2d_px"], camera, hand_length_mm=length)
+
+
+def load_feasible_space(config: TrackerConfig, seed: int = 0):
+    """Psi from ``config.glove_data``, else the recordings found next to a development
+    checkout, else the built-in synthetic set (the package works without data)."""
+    data_dir = config.glove_data
+    if data_dir is not None and not Path(data_dir).is_dir():
+        raise ValueError(f"config: glove_data {data_dir} is not a folder")
+    if data_dir is None:
+        data_dir = default_data_dir()
+    space, _ = build_feasible_space(data_dir, seed=seed)
+    return space
+
+
+def track(
+    input_path,
+    camera_path,
+    init_path,
+    out_path,
+    *,
+    config: TrackerConfig | None = None,
+    seed: int = 0,
+    overlay_path=None,
+    csv_path=None,
+    bvh_path=None,
+    max_frames: int | None = None,
+    progress: bool = True,
+    feasible=None,
+) -> TrackSummary:
+    """Track INPUT (video or frame folder) and write the outputs as frames finish."""
+    from .bvh import BvhWriter
+    from .video import OverlayVideoWriter
+
+    config = config or TrackerConfig()
+    camera = Camera.from_json(camera_path)
+    init = read_init(init_path)
+    fit = initial_fit(init, camera)
+    kp2d = camera.project(fit.model.keypoints(fit.state))
+    if np.any(~np.isfinite(kp2d)) or np.all(
+        (kp2d[:, 0] < 0)
+        | (kp2d[:, 0] >= camera.width)
+        | (kp2d[:, 1] < 0)
+        | (kp2d[:, 1] >= camera.height)
+    ):
+        raise ValueError(
+            f"{init_path}: the initial hand projects outside the {camera.width}x"
+            f"{camera.height} image; check init.json against camera.json"
+        )
+    if feasible is None and config.method == "mcnm":
+        feasible = load_feasible_space(config, seed=seed)
+    tracker = Tracker(fit.model, camera, config, feasible, seed=seed)
+    frames = 0
+    lost = 0
+    quality_sum = 0.0
+    nfev = 0
+    interrupted = False
+    t0 = time.perf_counter()
+    with ExitStack() as stack:
+        source = stack.enter_context(FrameSource(input_path))
+        source.check_camera(camera)
+        meta = {
+            "method": config.method,
+            "seed": seed,
+            "input": str(input_path),
+            "camera": camera.to_dict(),
+            "fps": source.fps,
+            "hand_length_mm": fit.shape.hand_length_mm,
+            "init_fit_error_mm": round(fit.mean_error_mm, 4) if "keypoints_3d_mm" in init else None,
+            "config": config.to_dict(),
+        }
+        writer = ResultWriter(out_path, KEYPOINT_NAMES, meta)
+        csv = (
+            stack.enter_context(_closing(AnglesCsvWriter(csv_path, source.fps)))
+            if csv_path
+            else None
+        )
+        bvh = (
+            stack.enter_context(_closing(BvhWriter(bvh_path, fit.model, 1.0 / source.fps)))
+            if bvh_path
+            else None
+        )
+        video = (
+            stack.enter_context(
+                _closing(
+                    OverlayVideoWriter(overlay_path, source.fps, source.size, fit.model, camera)
+                )
+            )
+            if overlay_path
+            else None
+        )
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(
+                total=len(source) if max_frames is None else max_frames,
+                unit="frame",
+                desc=f"track ({config.method})",
+                dynamic_ncols=True,
+            )
+        try:
+            for index, frame in source:
+                if max_frames is not None and index >= max_frames:
+                    break
+                if index == 0:
+                    tracker.initialise(frame, fit.state)
+                est = tracker.step(frame)
+                writer.write_frame(
+                    frame_record(
+                        index,
+                        est.state,
+                        fit.model,
+                        camera,
+                        est.quality,
+                        est.lost,
+                        extra={
+                            "log_likelihood": round(est.log_likelihood, 4),
+                            "evaluations": est.nfev,
+                        },
+                    )
+                )
+                if csv:
+                    csv.write_row(index, est.state, est.quality, est.lost)
+                if bvh:
+                    bvh.write_frame(est.state)
+                if video:
+                    video.write(
+                        frame, est.state, text=f"{index}  q={est.quality:.2f}", lost=est.lost
+                    )
+                frames += 1
+                lost += int(est.lost)
+                quality_sum += est.quality
+                nfev += est.nfev
+                if bar:
+                    bar.update(1)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            if bar:
+                bar.close()
+        if frames == 0 and not interrupted:
+            writer.close()
+            raise ValueError(f"input: no frames could be read from {input_path}")
+        summary = TrackSummary(
+            frames, time.perf_counter() - t0, lost, quality_sum / max(frames, 1), nfev, interrupted
+        )
+        writer.close(
+            {
+                **summary.to_dict(),
+                "interrupted": interrupted,
+                "input_truncated": bool(getattr(source, "truncated", False)),
+            }
+        )
+    return summary
+
+
+class _closing:
+    """Context manager calling .close() (the writers are not context managers)."""
+
+    def __init__(self, obj):
+        self.obj = obj
+
+    def __enter__(self):
+        return self.obj
+
+    def __exit__(self, *exc):
+        self.obj.close()
+        return False

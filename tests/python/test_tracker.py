@@ -1,0 +1,241 @@
+"""The MCNM tracker and CONDENSATION end to end on rendered sequences, plus its parts."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import handtrack as ht
+import numpy as np
+import pytest
+from handtrack.calibration import fit_to_keypoints_2d
+from handtrack.config import TrackerConfig
+from handtrack.feasible import build_feasible_space
+from handtrack.metrics import evaluate_track
+from handtrack.pipeline import track
+from handtrack.resampling import (
+    effective_sample_size,
+    multinomial_resample,
+    normalised_weights,
+    systematic_resample,
+)
+from handtrack.results import read_result
+from handtrack.synth import make_sequence
+from handtrack.tracker import average_states
+from scipy.spatial.transform import Rotation
+
+# A lighter configuration than the paper's, so the suite stays quick.
+FAST = dict(
+    finger_simplices=12,
+    global_simplices=6,
+    max_alternations=1,
+    max_iter_discrete=25,
+    max_iter_continuous=30,
+    max_iter_global=40,
+)
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seq") / "paper"
+    make_sequence("paper", out, n_frames=8, seed=3)
+    return out
+
+
+@pytest.fixture(scope="module")
+def feasible():
+    space, _ = build_feasible_space(None, synthetic_size=20000, seed=0)
+    return space
+
+
+def run_track(sequence, tmp_path, feasible, name="result.json", **cfg):
+    out = tmp_path / name
+    config = TrackerConfig(**{**FAST, **cfg})
+    track(
+        sequence / "frames",
+        sequence / "camera.json",
+        sequence / "init.json",
+        out,
+        config=config,
+        seed=5,
+        progress=False,
+        feasible=feasible,
+    )
+    return out
+
+
+def test_resampling_is_proportional_and_guarded():
+    rng = np.random.default_rng(0)
+    w = np.array([0.1, 0.0, 0.6, 0.3])
+    idx = systematic_resample(w, rng, 1000)
+    counts = np.bincount(idx, minlength=4) / 1000
+    np.testing.assert_allclose(counts, w, atol=1e-3)  # systematic: within one draw
+    idx = multinomial_resample(w, rng, 20000)
+    np.testing.assert_allclose(np.bincount(idx, minlength=4) / 20000, w, atol=0.015)
+    assert idx.max() < 4  # the cumsum[-1] = 1 guard keeps every index in range
+    np.testing.assert_allclose(
+        normalised_weights(np.array([0.0, -np.inf, np.log(3)])), [0.25, 0.0, 0.75]
+    )
+    np.testing.assert_allclose(normalised_weights(np.full(3, -np.inf)), 1 / 3)
+    assert effective_sample_size(np.ones(10)) == pytest.approx(10)
+    with pytest.raises(ValueError, match="weights"):
+        systematic_resample(np.array([-1.0, 2.0]), rng)
+
+
+def test_average_states_averages_rotations_properly():
+    r = Rotation.from_euler("z", [170, -170], degrees=True).as_rotvec()
+    states = np.zeros((2, 26))
+    states[:, 0:3] = r
+    states[:, 5] = [400, 500]
+    mean = average_states(states, np.array([1.0, 1.0]))
+    # The mean of +-170 deg about z is 180 deg, not 0.
+    assert abs(Rotation.from_rotvec(mean[0:3]).magnitude() - np.pi) < 1e-9
+    assert mean[5] == pytest.approx(450)
+
+
+def test_config_from_file_errors(tmp_path):
+    p = tmp_path / "cfg.json"
+    p.write_text('{"finger_simplices": 5, "bogus": 1}')
+    with pytest.raises(ValueError, match="unknown key"):
+        TrackerConfig.from_file(p)
+    p.write_text('{"finger_simplices": -5}')
+    with pytest.raises(ValueError, match="finger_simplices"):
+        TrackerConfig.from_file(p)
+    p.write_text('{"likelihood": {"sigma_e_px": -1}}')
+    with pytest.raises(ValueError, match="sigma_e"):
+        TrackerConfig.from_file(p)
+    p.write_text('{"likelihood": {"nope": 1}}')
+    with pytest.raises(ValueError, match="nope"):
+        TrackerConfig.from_file(p)
+    p.write_text('{"method": "mcnm", "finger_simplices": 7}')
+    assert TrackerConfig.from_file(p).finger_simplices == 7
+
+
+def test_fit_from_2d_keypoints_and_hand_length():
+    cam = ht.Camera(320, 240, 300, 300, 159.5, 119.5)
+    model = ht.HandModel(ht.HandShape(185))
+    x = ht.rest_state((10, -40, 480), rotation=(np.pi, 0, 0))
+    x[6:] = np.radians(np.tile([20, 0, 30, 20], 5))
+    kp2d = cam.project(model.keypoints(x))
+    fit = fit_to_keypoints_2d(kp2d, cam, hand_length_mm=185)
+    assert fit.residual_mm.mean() < 1.0  # pixels
+    with pytest.raises(ValueError, match="keypoints_2d_px"):
+        fit_to_keypoints_2d(np.zeros((20, 2)), cam)
+
+
+def test_mcnm_tracks_a_rendered_sequence(sequence, tmp_path, feasible):
+    out = run_track(sequence, tmp_path, feasible)
+    doc = read_result(out)
+    assert len(doc["frames"]) == 8 and doc["complete"]
+    _, stats = evaluate_track(
+        out, sequence / "gt.json", ht.Camera.from_json(sequence / "camera.json")
+    )
+    print(stats)
+    assert stats["mean_px"] < 3.0 and stats["lost_frames"] == 0
+    for f in doc["frames"]:
+        assert 0 <= f["quality"] <= 1 and f["lost"] is False
+
+
+def test_same_seed_gives_the_same_track(sequence, tmp_path, feasible):
+    a = read_result(run_track(sequence, tmp_path, feasible, "a.json", threads=2))
+    b = read_result(run_track(sequence, tmp_path, feasible, "b.json", threads=1))
+    for fa, fb in zip(a["frames"], b["frames"]):
+        assert fa["state"] == fb["state"]
+
+
+def test_condensation_baseline_runs(sequence, tmp_path, feasible):
+    out = run_track(
+        sequence, tmp_path, feasible, "c.json", method="condensation", condensation_particles=300
+    )
+    assert len(read_result(out)["frames"]) == 8
+
+
+def _cli(*args, **kw):
+    return subprocess.run(
+        [sys.executable, "-m", "handtrack", *args], capture_output=True, text=True, **kw
+    )
+
+
+def test_cli_user_errors_are_clear(sequence, tmp_path):
+    base = ["track", str(sequence / "frames"), "--out", str(tmp_path / "r.json")]
+    r = _cli(
+        *base, "--camera", str(tmp_path / "missing.json"), "--init", str(sequence / "init.json")
+    )
+    assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
+    bad = tmp_path / "init.json"
+    bad.write_text('{"format": "handtrack-init/1", "keypoints_3d_mm": [[1, 2, 3]]}')
+    r = _cli(*base, "--camera", str(sequence / "camera.json"), "--init", str(bad))
+    assert r.returncode == 2 and "keypoints_3d_mm" in r.stderr and "Traceback" not in r.stderr
+    cam = tmp_path / "cam.json"
+    cam.write_text(
+        json.dumps({"width": 640, "height": 480, "fx": 600, "fy": 600, "cx": 320, "cy": 240})
+    )
+    r = _cli(*base, "--camera", str(cam), "--init", str(sequence / "init.json"))
+    assert r.returncode == 2 and "640x480" in r.stderr and "Traceback" not in r.stderr
+    r = _cli(
+        "track",
+        str(tmp_path / "nowhere"),
+        "--camera",
+        str(sequence / "camera.json"),
+        "--init",
+        str(sequence / "init.json"),
+        "--out",
+        str(tmp_path / "r.json"),
+    )
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    r = _cli(
+        *base[:3],
+        str(tmp_path / "no" / "dir.json"),
+        "--camera",
+        str(sequence / "camera.json"),
+        "--init",
+        str(sequence / "init.json"),
+    )
+    assert r.returncode == 2 and "does not exist" in r.stderr
+
+
+def test_kill_mid_run_leaves_a_valid_partial_result(tmp_path):
+    seq = tmp_path / "long"
+    make_sequence("paper", seq, n_frames=40, seed=1)
+    out = tmp_path / "r.json"
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps(FAST))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "handtrack",
+            "track",
+            str(seq / "frames"),
+            "--camera",
+            str(seq / "camera.json"),
+            "--init",
+            str(seq / "init.json"),
+            "--out",
+            str(out),
+            "--config",
+            str(cfg),
+            "--no-progress",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            if out.exists():
+                try:
+                    if len(json.loads(out.read_text())["frames"]) >= 3:
+                        break
+                except (json.JSONDecodeError, KeyError):
+                    pass
+            time.sleep(0.2)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    doc = read_result(out)
+    n = len(doc["frames"])
+    assert 3 <= n < 40 and "complete" not in doc
+    assert [f["index"] for f in doc["frames"]] == list(range(n))
