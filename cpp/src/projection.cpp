@@ -12,50 +12,214 @@
 namespace handtrack {
 namespace {
 
-struct HullPoint {
-  Eigen::Vector2d px;
-  double depth;
-  int8_t cap;
+// The points whose hull is an outline, structure of arrays (the hull reads
+// x and y only; depth and cap tag travel with the index).
+struct HullInput {
+  std::array<double, kMaxOutlineVertices> x, y, depth;
+  std::array<int8_t, kMaxOutlineVertices> cap;
+  bool less(int i, int j) const { return x[i] < x[j] || (x[i] == x[j] && y[i] < y[j]); }
+  double cross(int o, int a, int b) const {
+    return (x[a] - x[o]) * (y[b] - y[o]) - (y[a] - y[o]) * (x[b] - x[o]);
+  }
 };
 
 double cross(const Eigen::Vector2d& o, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
   return (a.x() - o.x()) * (b.y() - o.y()) - (a.y() - o.y()) * (b.x() - o.x());
 }
 
-// Andrew's monotone chain. Written here (not cv::convexHull) because we must
-// carry each vertex's depth and cap tag along, and it runs ~16 times per
-// likelihood evaluation on <= 128 points with no allocation.
-void convex_hull(HullPoint* pts, int n, Outline& out) {
-  std::sort(pts, pts + n, [](const HullPoint& a, const HullPoint& b) {
-    return a.px.x() < b.px.x() || (a.px.x() == b.px.x() && a.px.y() < b.px.y());
-  });
+// Indices first..first+n-1 form a convex polygon in cyclic order (either
+// orientation); writes them to `out` sorted by (x, y) in linear time: the
+// two chains from the leftmost to the rightmost vertex are each x-monotone,
+// so they merge. A projected cap circle is such a polygon (perspective maps
+// a planar convex polygon in front of the camera to a convex polygon and
+// keeps the order).
+void sorted_from_cycle(const HullInput& h, int first, int n, uint8_t* out) {
+  int lo = first, hi = first;
+  for (int i = first + 1; i < first + n; ++i) {
+    if (h.less(i, lo)) lo = i;
+    if (h.less(hi, i)) hi = i;
+  }
+  const int last = first + n - 1;
+  int f = lo == last ? first : lo + 1, b = lo == first ? last : lo - 1, k = 0;
+  int nf = (hi - lo + n) % n, nb = n - 1 - nf;  // steps left on each chain (hi on forward)
+  out[k++] = uint8_t(lo);
+  while (nf > 0 || nb > 0) {
+    if (nb == 0 || (nf > 0 && !h.less(b, f))) {
+      out[k++] = uint8_t(f);
+      f = f == last ? first : f + 1;
+      --nf;
+    } else {
+      out[k++] = uint8_t(b);
+      b = b == first ? last : b - 1;
+      --nb;
+    }
+  }
+}
+
+// Insertion sort by (x, y): linear on input that is already (nearly) sorted,
+// which keeps the order exact even where a degenerate, edge-on cap breaks a
+// chain's monotonicity by rounding.
+void insertion_sort(const HullInput& h, uint8_t* idx, int n) {
+  for (int i = 1; i < n; ++i) {
+    if (!h.less(idx[i], idx[i - 1])) continue;
+    const uint8_t p = idx[i];
+    int j = i;
+    for (; j > 0 && h.less(p, idx[j - 1]); --j) idx[j] = idx[j - 1];
+    idx[j] = p;
+  }
+}
+
+// Andrew's monotone chain on points already sorted by (x, y). Written here
+// (not cv::convexHull) because we must carry each vertex's depth and cap tag
+// along, and it runs ~16 times per likelihood evaluation on <= 128 points
+// with no allocation.
+void convex_hull_sorted(const HullInput& h, const uint8_t* idx, int n, Outline& out) {
   std::array<int, kMaxOutlineVertices + 1> hull;
   int k = 0;
   for (int i = 0; i < n; ++i) {  // lower chain
-    while (k >= 2 && cross(pts[hull[k - 2]].px, pts[hull[k - 1]].px, pts[i].px) <= 0) --k;
-    hull[k++] = i;
+    const int p = idx[i];
+    while (k >= 2 && h.cross(hull[k - 2], hull[k - 1], p) <= 0) --k;
+    hull[k++] = p;
   }
   for (int i = n - 2, lower = k + 1; i >= 0; --i) {  // upper chain
-    while (k >= lower && cross(pts[hull[k - 2]].px, pts[hull[k - 1]].px, pts[i].px) <= 0) --k;
-    hull[k++] = i;
+    const int p = idx[i];
+    while (k >= lower && h.cross(hull[k - 2], hull[k - 1], p) <= 0) --k;
+    hull[k++] = p;
   }
   out.size = std::max(k - 1, 0);
   out.perimeter_px = 0;
-  out.x_min = out.y_min = std::numeric_limits<double>::infinity();
-  out.x_max = out.y_max = -std::numeric_limits<double>::infinity();
+  double x_min = std::numeric_limits<double>::infinity(), y_min = x_min;
+  double x_max = -x_min, y_max = -x_min;
   for (int i = 0; i < out.size; ++i) {
-    const HullPoint& p = pts[hull[i]];
-    out.px[i] = p.px;
-    out.depth_mm[i] = p.depth;
-    out.cap[i] = p.cap;
-    out.x_min = std::min(out.x_min, p.px.x());
-    out.x_max = std::max(out.x_max, p.px.x());
-    out.y_min = std::min(out.y_min, p.px.y());
-    out.y_max = std::max(out.y_max, p.px.y());
+    const int p = hull[i];
+    out.px[i] = Eigen::Vector2d(h.x[p], h.y[p]);
+    out.depth_mm[i] = h.depth[p];
+    out.cap[i] = h.cap[p];
+    x_min = std::min(x_min, h.x[p]);
+    x_max = std::max(x_max, h.x[p]);
+    y_min = std::min(y_min, h.y[p]);
+    y_max = std::max(y_max, h.y[p]);
   }
-  for (int i = 0; i < out.size; ++i)
-    out.perimeter_px += (out.px[(i + 1) % out.size] - out.px[i]).norm();
+  out.x_min = x_min;
+  out.x_max = x_max;
+  out.y_min = y_min;
+  out.y_max = y_max;
+  for (int i = 0; i < out.size; ++i) {
+    const int p = hull[i], q = hull[i + 1];  // hull[size] == hull[0]
+    const double dx = h.x[q] - h.x[p], dy = h.y[q] - h.y[p];
+    out.perimeter_px += std::sqrt(dx * dx + dy * dy);
+  }
 }
+
+// floor and ceil of a value already clamped to a modest range (|v| < 2^30):
+// truncation plus a correction, without the libm call or the rounding-mode
+// dance std::floor/std::ceil cost on baseline x86-64 (no SSE4.1 roundsd).
+inline int floor_int(double v) {
+  const int i = int(v);
+  return i - (v < double(i));
+}
+inline int ceil_int(double v) {
+  const int i = int(v);
+  return i + (v > double(i));
+}
+
+// Solid::entry_depth with everything that depends on the solid alone
+// hoisted out: the occlusion test casts ~100 rays per evaluation at a few
+// solids, and per ray only the terms in `dir` remain. Same equations as
+// solid.cpp (frustum: lateral quadric plus the two caps; slab: the six face
+// half-spaces).
+struct RayTarget {
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+  bool slab = false, empty = false;
+  // Frustum: axis u, length L, radius(h) = ra + k h; w0, au, r0, C as in solid.cpp.
+  Eigen::Vector3d u, w0, cap_a, cap_b;
+  double length = 0, k = 0, au = 0, r0 = 0, C = 0, ra2 = 0, rb2 = 0;
+  // Slab: outward face normals n and n.p0.
+  std::array<Eigen::Vector3d, 6> n;
+  std::array<double, 6> np;
+
+  void prepare(const Solid& s) {
+    slab = s.kind == Solid::Kind::kSlab;
+    if (slab) {
+      const auto& c = s.corners;
+      Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+      for (const auto& p : c) centre += p;
+      centre /= 8.0;
+      int f = 0;
+      auto face = [&](const Eigen::Vector3d& p0, const Eigen::Vector3d& p1,
+                      const Eigen::Vector3d& p2) {
+        Eigen::Vector3d nn = (p1 - p0).cross(p2 - p0);
+        if (nn.dot(centre - p0) > 0) nn = -nn;
+        n[f] = nn;
+        np[f++] = nn.dot(p0);
+      };
+      face(c[0], c[1], c[2]);
+      face(c[4], c[5], c[6]);
+      for (int i = 0; i < 4; ++i) face(c[i], c[(i + 1) % 4], c[4 + i]);
+      return;
+    }
+    const Eigen::Vector3d axis = s.b - s.a;
+    length = axis.norm();
+    empty = !(length > 0);
+    if (empty) return;
+    u = axis / length;
+    k = (s.rb - s.ra) / length;
+    au = -s.a.dot(u);
+    w0 = -s.a + s.a.dot(u) * u;
+    r0 = s.ra + k * au;
+    C = w0.squaredNorm() - r0 * r0;
+    cap_a = s.a;
+    cap_b = s.a + length * u;
+    ra2 = s.ra * s.ra;
+    rb2 = s.rb * s.rb;
+  }
+
+  double entry(const Eigen::Vector3d& dir) const {
+    if (slab) {
+      double t_in = 0, t_out = kInf;
+      for (int f = 0; f < 6; ++f) {
+        const double nd = n[f].dot(dir);
+        if (std::abs(nd) < 1e-15) {
+          if (-np[f] > 0) t_out = -kInf;
+          continue;
+        }
+        const double t = np[f] / nd;
+        if (nd > 0)
+          t_out = std::min(t_out, t);
+        else
+          t_in = std::max(t_in, t);
+      }
+      return (t_in <= t_out && t_in > 0) ? t_in : kInf;
+    }
+    if (empty) return kInf;
+    const double du = dir.dot(u);
+    const Eigen::Vector3d wd = dir - du * u;
+    const double r1 = k * du;
+    const double A = wd.squaredNorm() - r1 * r1;
+    const double B = 2 * (wd.dot(w0) - r0 * r1);
+    double best = kInf;
+    auto lateral = [&](double t) {
+      const double h = du * t + au;
+      if (t > 0 && h >= 0 && h <= length && r0 + r1 * t >= 0) best = std::min(best, t);
+    };
+    if (std::abs(A) > 1e-12) {
+      const double disc = B * B - 4 * A * C;
+      if (disc >= 0) {
+        const double sq = std::sqrt(disc);
+        lateral((-B - sq) / (2 * A));
+        lateral((-B + sq) / (2 * A));
+      }
+    } else if (std::abs(B) > 1e-12) {
+      lateral(-C / B);
+    }
+    if (std::abs(du) > 1e-12) {
+      const double ta = -au / du, tb = (length - au) / du;
+      if (ta > 0 && ta < best && (ta * dir - cap_a).squaredNorm() <= ra2) best = ta;
+      if (tb > 0 && tb < best && (tb * dir - cap_b).squaredNorm() <= rb2) best = tb;
+    }
+    return best;
+  }
+};
 
 // Strictly inside a counter-clockwise convex polygon.
 bool inside(const Outline& o, double x, double y) {
@@ -136,19 +300,35 @@ void Projector::project(const double* state, ProjectedHand& out) const {
 }
 
 void Projector::compute_outlines(ProjectedHand& out) const {
-  std::array<HullPoint, kMaxOutlineVertices> pts;
+  // Each cap circle is sorted by (x, y) in linear time and the two merged,
+  // the monotone chain's input: no O(n log n) sort of all 2m points.
+  HullInput h;
+  std::array<std::array<uint8_t, kMaxOutlineVertices / 2>, 2> caps;
+  std::array<uint8_t, kMaxOutlineVertices> order;
   const int m = config_.circle_points;
+  const double fx = camera_.fx, fy = camera_.fy, cx = camera_.cx, cy = camera_.cy;
+  auto add = [&](int i, const Eigen::Vector3d& p, int8_t cap) {
+    const double iz = 1.0 / p.z();
+    h.x[i] = fx * p.x() * iz + cx;
+    h.y[i] = fy * p.y() * iz + cy;
+    h.depth[i] = p.z();
+    h.cap[i] = cap;
+  };
   for (int si = 0; si < kNumSolids; ++si) {
     const Solid& s = out.pose.solids[si];
     Outline& o = out.outlines[si];
-    int n = 0;
     double z_min = std::numeric_limits<double>::infinity();
-    auto add = [&](const Eigen::Vector3d& p, int8_t cap) {
-      z_min = std::min(z_min, p.z());
-      pts[n++] = {camera_.project(p), p.z(), cap};
-    };
+    int n = 0;
     if (s.kind == Solid::Kind::kSlab) {
-      for (const auto& c : s.corners) add(c, -1);
+      for (const auto& c : s.corners) z_min = std::min(z_min, c.z());
+      if (z_min >= config_.near_mm) {
+        for (const auto& c : s.corners) {
+          add(n, c, -1);
+          order[n] = uint8_t(n);
+          ++n;
+        }
+        insertion_sort(h, order.data(), n);
+      }
     } else {
       const Eigen::Vector3d u = (s.b - s.a).normalized();
       const Eigen::Vector3d mid = 0.5 * (s.a + s.b);
@@ -158,14 +338,30 @@ void Projector::compute_outlines(ProjectedHand& out) const {
       if (e1.squaredNorm() < 1e-18) e1 = u.unitOrthogonal();
       e1.normalize();
       const Eigen::Vector3d e2 = u.cross(e1);
-      for (int i = 0; i < m; ++i) add(s.a + s.ra * (cos_[i] * e1 + sin_[i] * e2), 0);
-      for (int i = 0; i < m; ++i) add(s.b + s.rb * (cos_[i] * e1 + sin_[i] * e2), 1);
+      for (int cap = 0; cap < 2; ++cap) {
+        const Eigen::Vector3d& c = cap ? s.b : s.a;
+        const double r = cap ? s.rb : s.ra;
+        const Eigen::Vector3d r1 = r * e1, r2 = r * e2;
+        for (int i = 0; i < m; ++i) {
+          const Eigen::Vector3d p = c + cos_[i] * r1 + sin_[i] * r2;
+          z_min = std::min(z_min, p.z());
+          add(cap * m + i, p, int8_t(cap));
+        }
+      }
+      if (z_min >= config_.near_mm) {
+        sorted_from_cycle(h, 0, m, caps[0].data());
+        sorted_from_cycle(h, m, m, caps[1].data());
+        std::merge(caps[0].begin(), caps[0].begin() + m, caps[1].begin(), caps[1].begin() + m,
+                   order.begin(), [&h](int i, int j) { return h.less(i, j); });
+        n = 2 * m;
+        insertion_sort(h, order.data(), n);
+      }
     }
     if (z_min < config_.near_mm) {
       o.size = 0;
       continue;
     }
-    convex_hull(pts.data(), n, o);
+    convex_hull_sorted(h, order.data(), n, o);
     o.z_min_mm = z_min;
   }
 }
@@ -174,6 +370,10 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
   const auto& parent = HandModel::solid_parent();
   out.samples.resize(config_.num_samples);
   int k = 0, visible = 0;
+  // Ray-cast targets, prepared on first use (most solids never occlude).
+  std::array<RayTarget, kNumSolids> targets;
+  std::array<bool, kNumSolids> prepared{};
+  const double inv_fx = 1.0 / camera_.fx, inv_fy = 1.0 / camera_.fy;
   for (int si = 0; si < kNumSolids; ++si) {
     const Outline& o = out.outlines[si];
     const int n = samples_per_solid_[si];
@@ -221,7 +421,7 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
       const int8_t cap = o.cap[edge] == o.cap[e1] ? o.cap[edge] : int8_t(-1);
 
       bool hidden = false;
-      const Eigen::Vector3d ray = camera_.ray(p.x(), p.y());
+      const Eigen::Vector3d ray((p.x() - camera_.cx) * inv_fx, (p.y() - camera_.cy) * inv_fy, 1.0);
       for (int c = 0; c < num_candidates && !hidden; ++c) {
         const int sj = candidates[c];
         const Outline& q = out.outlines[sj];
@@ -232,7 +432,11 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
         if (joint_cap) {
           hidden = inside(q, p.x(), p.y());
         } else if (q.z_min_mm < depth - config_.occlusion_tolerance_mm) {
-          hidden = out.pose.solids[sj].entry_depth(ray) < depth - config_.occlusion_tolerance_mm;
+          if (!prepared[sj]) {
+            targets[sj].prepare(out.pose.solids[sj]);
+            prepared[sj] = true;
+          }
+          hidden = targets[sj].entry(ray) < depth - config_.occlusion_tolerance_mm;
         }
       }
       EdgeSample& es = out.samples[k];
@@ -285,6 +489,7 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
     const int r0 = std::max(row0, int(std::ceil(o.y_min))) - row0;
     const int r1 = std::min(row1, int(std::floor(o.y_max))) - row0;
     if (r0 > r1) continue;
+    const double y_first = r0 + row0, y_last = r1 + row0;
     for (int r = r0; r <= r1; ++r) {
       lo[r] = kInf;
       hi[r] = -kInf;
@@ -294,8 +499,9 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       const Eigen::Vector2d& a = o.px[e];
       const Eigen::Vector2d& b = o.px[e + 1 == o.size ? 0 : e + 1];
       const double dy = b.y() - a.y();
-      const int ea = std::max(r0, int(std::ceil(std::min(a.y(), b.y()))) - row0);
-      const int eb = std::min(r1, int(std::floor(std::max(a.y(), b.y()))) - row0);
+      // Clamped to the solid's rows first, so the integer conversion is safe.
+      const int ea = ceil_int(std::clamp(std::min(a.y(), b.y()), y_first, y_last + 1)) - row0;
+      const int eb = floor_int(std::clamp(std::max(a.y(), b.y()), y_first - 1, y_last)) - row0;
       if (ea > eb) continue;
       if (std::abs(dy) < 1e-12) {  // horizontal edge lying on a row centre
         lo[ea] = std::min(lo[ea], std::min(a.x(), b.x()));
@@ -312,8 +518,8 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
     for (int r = r0; r <= r1; ++r) {
       if (!(lo[r] <= hi[r])) continue;
       // Pixel centres inside or on the boundary.
-      const int xb = std::max(0, int(std::ceil(lo[r])));
-      const int xe = std::min(W, int(std::floor(hi[r])) + 1);
+      const int xb = ceil_int(std::clamp(lo[r], 0.0, double(W)));
+      const int xe = std::min(W, floor_int(std::clamp(hi[r], -1.0, double(W))) + 1);
       if (xe <= xb) continue;
       int* slot = iv + 2 * (size_t(r) * kNumSolids + count[r]++);
       slot[0] = xb;
