@@ -1,0 +1,154 @@
+"""Full likelihood evaluations per second: FK + projection + Sec. 5 terms (Eq. 5).
+
+Scene: a frame rendered from the model (shaded hand on clutter, sensor
+noise, skin colour learned from the true silhouette); states: the true state
+perturbed as a tracker's simplex vertices are (rotation 3 deg, translation
+5 mm, finger angles 9 deg, per DOF, Gaussian). Times
+HandEvaluator.log_likelihood on one core and on all cores, at 320x240 and
+640x480, for K = 100, 200, 400 edge samples, search half-window W.
+
+In the same run, a straightforward reference: the same C++ projection
+(outlines, edge samples), then full-frame cv2.fillPoly rasterisation,
+cv2.bitwise_xor and cv2.countNonZero for the silhouette term, and the
+per-sample normal search in numpy for the edge term. The last line printed
+is one JSON object of named figures.
+
+    python bench/likelihood.py [--states 2000] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+
+import cv2
+import handtrack as ht
+import numpy as np
+from handtrack import _core, render, synth
+
+
+def make_scene(size, K, seed=0, frame=40):
+    model = ht.HandModel(ht.HandShape(synth.HAND_LENGTH_MM))
+    cam = synth.make_camera(size)
+    rng = np.random.default_rng(seed)
+    states = synth.sequence_states("paper", 150, rng, synth.FingerSource(), model)
+    x = states[frame]
+    pc = ht.ProjectionConfig()
+    pc.num_samples = K
+    proj = ht.Projector(model, cam, pc)
+    img, r = render.render_frame(proj, x, render.make_background(*size, rng), rng)
+    skin = ht.SkinModel()
+    skin.learn(img, r.mask.astype(np.uint8))
+    obs = ht.Observation.from_frame(img, skin=skin)
+    return proj, obs, x
+
+
+def perturbed(x, n, rng):
+    s = np.tile(x, (n, 1))
+    s[:, 0:3] += rng.normal(0, math.radians(3), (n, 3))
+    s[:, 3:6] += rng.normal(0, 5, (n, 3))
+    s[:, 6:] += rng.normal(0, math.radians(9), (n, 20))
+    return np.clip(s, ht.DOF_LOWER, ht.DOF_UPPER)
+
+
+def best_time(fn, repeats):
+    best = math.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+class Reference:
+    """Sec. 5 written plainly: OpenCV rasterisation + XOR, numpy normal search."""
+
+    def __init__(self, proj, obs, cfg):
+        self.proj, self.cfg = proj, cfg
+        self.edges = obs.edges
+        self.fg = obs.foreground.astype(np.uint8)
+        self.fg_count = int(np.count_nonzero(self.fg))
+        self.steps = np.arange(-cfg.search_px, cfg.search_px + 1, dtype=np.float64)
+        c = 1.0 / (math.sqrt(2 * math.pi) * cfg.sigma_e_px * cfg.q * cfg.lambda_per_px)
+        self.weights = c * np.exp(-(self.steps**2) / (2 * cfg.sigma_e_px**2))
+
+    def log_likelihood(self, x):
+        edge, xor = self.terms(x)
+        a = xor / max(self.fg_count, self.cfg.silhouette_min_area_px)
+        return edge - 0.5 * (a / self.cfg.sigma_s) ** 2
+
+    def terms(self, x):
+        mask = np.zeros_like(self.fg)
+        polys = [np.round(p).astype(np.int32) for p in self.proj.outlines(x) if len(p) >= 3]
+        cv2.fillPoly(mask, polys, 1)
+        xor = cv2.countNonZero(cv2.bitwise_xor(mask, self.fg))
+        s = self.proj.edge_samples(x)
+        vis = s["visible"][0]
+        p, n = s["points_px"][0][vis], s["normals"][0][vis]
+        ix = np.floor(p[:, :1] + self.steps * n[:, :1] + 0.5).astype(int)
+        iy = np.floor(p[:, 1:] + self.steps * n[:, 1:] + 0.5).astype(int)
+        h, w = self.edges.shape
+        inside = (ix >= 0) & (iy >= 0) & (ix < w) & (iy < h)
+        hit = inside & (self.edges[np.where(inside, iy, 0), np.where(inside, ix, 0)] != 0)
+        edge = np.log1p((hit * self.weights).sum(axis=1)).sum()
+        return edge, xor
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--states", type=int, default=2000)
+    parser.add_argument("--reference-states", type=int, default=100)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    cores = os.cpu_count() or 1
+    cfg = ht.LikelihoodConfig()
+    W = cfg.search_px
+    print(f"machine: {platform.processor() or platform.machine()}, {cores} cores")
+    print(f"search window W = {W} (2W+1 = {2 * W + 1} pixels per sample), {args.states} states")
+    print(
+        f"{'size':>8} {'K':>4} {'us/eval 1 core':>15} {'evals/s 1 core':>15} "
+        f"{'evals/s all':>12} {'ref us/eval':>12} {'speedup':>8}"
+    )
+    figures = {"search_px": W, "cores": cores}
+    rng = np.random.default_rng(1)
+    for size, K in (((320, 240), 100), ((320, 240), 200), ((320, 240), 400), ((640, 480), 200)):
+        proj, obs, x = make_scene(size, K)
+        ev = _core.HandEvaluator(proj, cfg)
+        states = perturbed(x, args.states, rng)
+
+        def run(threads, ev=ev, obs=obs, states=states):
+            return ev.log_likelihood(obs, states, num_threads=threads)
+
+        t1 = best_time(lambda: run(1), args.repeats)
+        tn = best_time(lambda: run(0), args.repeats)
+        ref = Reference(proj, obs, cfg)
+        sub = states[: args.reference_states]
+        # The reference must compute the same thing, else the ratio means
+        # nothing: the edge term to rounding; the XOR up to fillPoly's rule
+        # (it also fills pixels the boundary crosses, ours pixel centres inside).
+        for s in sub[:5]:
+            p = ev.parts(obs, s)
+            edge, xor = ref.terms(s)
+            assert abs(edge - p.edge_log) < 1e-6 * max(1.0, abs(edge)), (edge, p.edge_log)
+            assert abs(xor - p.xor_px) < 0.25 * p.model_area_px, (xor, p.xor_px)
+        tr = best_time(lambda sub=sub, ref=ref: [ref.log_likelihood(s) for s in sub], 1)
+        us1, usr = t1 / len(states) * 1e6, tr / len(sub) * 1e6
+        tag = f"{size[0]}x{size[1]}" + ("" if K == 200 else f"_K{K}")
+        figures[f"us_per_eval_1core_{tag}"] = round(us1, 2)
+        figures[f"evals_per_s_1core_{tag}"] = round(len(states) / t1)
+        figures[f"evals_per_s_{cores}cores_{tag}"] = round(len(states) / tn)
+        figures[f"reference_us_per_eval_{tag}"] = round(usr, 1)
+        figures[f"speedup_vs_reference_{tag}"] = round(usr / us1, 1)
+        print(
+            f"{size[0]}x{size[1]:<4} {K:>4} {us1:>15.2f} {len(states) / t1:>15.0f} "
+            f"{len(states) / tn:>12.0f} {usr:>12.1f} {usr / us1:>7.1f}x"
+        )
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()
