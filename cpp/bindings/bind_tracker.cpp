@@ -1,5 +1,9 @@
 // Bindings: HandEvaluator (the whole-state likelihood) and the batched
 // tracker stage. Type conversion, GIL release and argument checks only.
+#include <omp.h>
+
+#include <cmath>
+
 #include "common.hpp"
 #include "handtrack/tracker.hpp"
 
@@ -19,6 +23,19 @@ NelderMeadOptions stage_options(double eps, int max_iter, bool adaptive, int n,
   o.feasible = feasible;
   o.finger_offset = 0;
   return o;
+}
+
+ScoreOptions score_options(double hidden_sample_log, const py::object& prior_sigma) {
+  if (!std::isfinite(hidden_sample_log))
+    throw py::value_error("hidden_sample_log: expected a finite number");
+  ScoreOptions s;
+  s.hidden_sample_log = hidden_sample_log;
+  if (!prior_sigma.is_none()) {
+    auto a = as_rows(prior_sigma, kStateDim, "prior_sigma");
+    if (a.shape(0) != 1) throw py::value_error("prior_sigma: expected shape (26,)");
+    s.prior_sigma = Eigen::Map<const Eigen::VectorXd>(a.data(), kStateDim);
+  }
+  return s;
 }
 
 }  // namespace
@@ -78,11 +95,51 @@ void bind_tracker(py::module_& m) {
           "f(x) = -log p(z | x) plus the joint-limit penalty (what NM minimises)");
 
   m.def(
+      "clutter_edge_log",
+      [](const HandEvaluator& e, const Observation& obs, int count, unsigned seed) {
+        py::gil_scoped_release release;
+        return clutter_edge_log(obs, e.likelihood(), count, seed);
+      },
+      py::arg("evaluator"), py::arg("observation"), py::arg("count") = 4096, py::arg("seed") = 0,
+      "Mean Sec. 5 log p_k of random samples over the image (what clutter alone scores)");
+  m.def(
+      "tracking_log_likelihood",
+      [](const HandEvaluator& e, const Observation& obs, const py::object& states,
+         double hidden_sample_log, int num_threads) {
+        auto arr = as_rows(states, kStateDim, "states");
+        require_finite(arr, "states");
+        if (obs.width != e.projector().camera().width ||
+            obs.height != e.projector().camera().height)
+          throw py::value_error("observation: expected the camera's image size");
+        for (py::ssize_t i = 0; i < arr.shape(0); ++i)
+          HandModel::check_state(arr.data() + i * kStateDim, "states");
+        const ScoreOptions score = score_options(hidden_sample_log, py::none());
+        Eigen::VectorXd out(arr.shape(0));
+        const double* x = arr.data();
+        const py::ssize_t n = arr.shape(0);
+        {
+          py::gil_scoped_release release;
+          const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
+#pragma omp parallel num_threads(threads) if (n > 8)
+          {
+            ProjectedHand ws;
+#pragma omp for schedule(dynamic, 16)
+            for (py::ssize_t i = 0; i < n; ++i)
+              out[i] = tracking_log_likelihood(e, obs, x + i * kStateDim, score, ws);
+          }
+        }
+        return out;
+      },
+      py::arg("evaluator"), py::arg("observation"), py::arg("states"),
+      py::arg("hidden_sample_log") = 0.0, py::arg("num_threads") = 0,
+      "states (N, 26) -> log p(z | x) with each hidden sample credited hidden_sample_log");
+  m.def(
       "run_stage",
       [](const HandEvaluator& e, const Observation& obs, const py::object& fixed_states,
          const py::object& simplices, std::vector<int> free, bool two_stage,
          const FeasibleSpace* feasible, double eps_discrete, double eps_continuous,
-         int max_iter_discrete, int max_iter_continuous, bool adaptive, int num_threads) {
+         int max_iter_discrete, int max_iter_continuous, bool adaptive, int num_threads,
+         double hidden_sample_log, const py::object& prior_sigma) {
         auto fixed = as_rows(fixed_states, kStateDim, "fixed_states");
         require_finite(fixed, "fixed_states");
         auto s = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(simplices);
@@ -107,6 +164,7 @@ void bind_tracker(py::module_& m) {
         o.discrete = stage_options(eps_discrete, max_iter_discrete, adaptive, int(n), feasible);
         o.continuous =
             stage_options(eps_continuous, max_iter_continuous, adaptive, int(n), nullptr);
+        o.score = score_options(hidden_sample_log, prior_sigma);
         std::vector<StageResult> r;
         {
           py::gil_scoped_release release;
@@ -140,12 +198,15 @@ void bind_tracker(py::module_& m) {
       py::arg("free"), py::arg("two_stage") = false, py::arg("feasible") = nullptr,
       py::arg("eps_discrete") = 1e-2, py::arg("eps_continuous") = 1e-4,
       py::arg("max_iter_discrete") = 100, py::arg("max_iter_continuous") = 200,
-      py::arg("adaptive") = true, py::arg("num_threads") = 0,
+      py::arg("adaptive") = true, py::arg("num_threads") = 0, py::arg("hidden_sample_log") = 0.0,
+      py::arg("prior_sigma") = py::none(),
       R"doc(One tracker stage: M Nelder-Mead searches on all cores (GIL released).
 
 fixed_states (M, 26): each search's start; entries outside `free` stay fixed.
 simplices (M, n+1, n): initial simplices over the `free` entries.
 two_stage: NM^d (vertices snapped to `feasible`) then NM^c (Eq. 2); else NM^c only.
+hidden_sample_log: log p_k credited to each hidden edge sample (see clutter_edge_log);
+prior_sigma: None or (26,) temporal prior std around each start (<= 0: none).
 Returns a dict: state (M, 26) Eq. 4 centroids, best_state, log_likelihood (M,)
 at the centroid, best_objective, converged (Eq. 3), nit, nfev.)doc");
 }

@@ -3,12 +3,68 @@
 #include <omp.h>
 
 #include <algorithm>
+#include <cmath>
 #include <exception>
+#include <random>
 #include <string>
 
 #include "handtrack/error.hpp"
 
 namespace handtrack {
+
+double clutter_edge_log(const Observation& obs, const LikelihoodModel& model, int count,
+                        unsigned seed) {
+  require(count >= 1 && count <= 1000000, "count", "1..1000000 samples", std::to_string(count));
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> ux(0.0f, float(obs.width - 1)),
+      uy(0.0f, float(obs.height - 1));
+  std::uniform_real_distribution<float> ua(0.0f, float(2 * M_PI));
+  std::vector<EdgeSample> samples(count);
+  for (EdgeSample& e : samples) {
+    e.x_px = ux(rng);
+    e.y_px = uy(rng);
+    const float a = ua(rng);
+    e.nx = std::cos(a);
+    e.ny = std::sin(a);
+    e.visible = true;
+  }
+  return edge_log_likelihood(obs, samples.data(), count, model) / count;
+}
+
+namespace {
+double hidden_credit(const HandEvaluator& evaluator, const ScoreOptions& score, int visible) {
+  const int k = evaluator.projector().config().num_samples;
+  return evaluator.likelihood().config().edge_weight * score.hidden_sample_log * (k - visible);
+}
+}  // namespace
+
+double tracking_log_likelihood(const HandEvaluator& evaluator, const Observation& obs,
+                               const double* state, const ScoreOptions& score, ProjectedHand& ws) {
+  const LikelihoodParts p = evaluator.evaluate(obs, state, ws);
+  return p.log_likelihood + hidden_credit(evaluator, score, p.visible_samples);
+}
+
+TrackingObjective::TrackingObjective(const HandEvaluator& evaluator, const Observation& obs,
+                                     const ScoreOptions& score, const double* prior_mean)
+    : evaluator_(evaluator),
+      obs_(obs),
+      score_(score),
+      prior_mean_(Eigen::Map<const Eigen::VectorXd>(prior_mean, kStateDim)) {}
+
+double TrackingObjective::evaluate(const double* x) {
+  double f = evaluator_.objective(obs_, x, ws_);  // -log p + limit penalty; fills ws_
+  f -= hidden_credit(evaluator_, score_, ws_.num_visible);
+  if (score_.prior_sigma.size() == kStateDim) {
+    for (int i = 0; i < kStateDim; ++i) {
+      const double s = score_.prior_sigma[i];
+      if (s > 0 && std::isfinite(s)) {
+        const double d = (x[i] - prior_mean_[i]) / s;
+        f += 0.5 * d * d;
+      }
+    }
+  }
+  return f;
+}
 
 std::vector<StageResult> run_stage(const HandEvaluator& evaluator, const Observation& obs,
                                    const ConstRowMatrixRef& fixed_states,
@@ -28,6 +84,8 @@ std::vector<StageResult> run_stage(const HandEvaluator& evaluator, const Observa
     require(s.rows() == n + 1 && s.cols() == n, "simplices",
             "shape (" + std::to_string(n + 1) + ", " + std::to_string(n) + ")",
             "(" + std::to_string(s.rows()) + ", " + std::to_string(s.cols()) + ")");
+  require(options.score.prior_sigma.size() == 0 || options.score.prior_sigma.size() == kStateDim,
+          "prior_sigma", "26 values or none", std::to_string(options.score.prior_sigma.size()));
   if (options.two_stage)
     require(options.discrete.feasible != nullptr, "feasible", "a FeasibleSpace for NM^d", "none");
   require(obs.width == evaluator.projector().camera().width &&
@@ -47,9 +105,14 @@ std::vector<StageResult> run_stage(const HandEvaluator& evaluator, const Observa
     for (Eigen::Index i = 0; i < m; ++i) {
       try {
         const Eigen::VectorXd start = fixed_states.row(i).transpose();
-        SubspaceObjective f(std::make_unique<HandObjective>(evaluator, obs), start, options.free);
+        SubspaceObjective f(
+            std::make_unique<TrackingObjective>(evaluator, obs, options.score, start.data()), start,
+            options.free);
         NelderMeadResult r;
         bool converged;
+        require(
+            options.score.prior_sigma.size() == 0 || options.score.prior_sigma.size() == kStateDim,
+            "prior_sigma", "26 values or none", std::to_string(options.score.prior_sigma.size()));
         if (options.two_stage) {
           TwoStageResult t =
               two_stage_nelder_mead(f, simplices[i], options.discrete, options.continuous);
@@ -71,7 +134,8 @@ std::vector<StageResult> run_stage(const HandEvaluator& evaluator, const Observa
         s.state = f.expand(r.centroid);  // Eq. 4
         for (int k = 0; k < kStateDim; ++k)
           s.state[k] = std::clamp(s.state[k], dof_lower()[k], dof_upper()[k]);
-        s.log_likelihood = evaluator.evaluate(obs, s.state.data(), ws).log_likelihood;
+        s.log_likelihood =
+            tracking_log_likelihood(evaluator, obs, s.state.data(), options.score, ws);
         ++s.nfev;
       } catch (...) {
 #pragma omp critical

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+
 from . import _core
 
 
@@ -39,6 +40,13 @@ class TrackerConfig:
     use_feasible_space: bool = True  # False: the "without Psi" ablation (NM^c over theta)
     two_stage: bool = True  # False: the "NM^c only" ablation (continuous search from Psi starts)
     estimate: str = "best"  # "best" particle or weighted "mean" (rotations averaged properly)
+    # Hidden edge samples score like a sample on this frame's clutter ("clutter"), or are
+    # dropped from Eq. 5 as in the paper ("drop"), which favours poses that show more outline.
+    hidden_samples: str = "clutter"
+    # Temporal prior around each search's start (beyond the paper); 0 turns a group off.
+    prior_rot_deg: float = 0.0
+    prior_trans_mm: float = 0.0
+    prior_finger_deg: float = 0.0
     # --- CONDENSATION baseline ---
     condensation_particles: int = 5000
     condensation_rot_deg: float = 2.0
@@ -48,6 +56,9 @@ class TrackerConfig:
     # --- observation model ---
     num_samples: int = 200  # K edge samples
     foreground: str = "skin"  # "skin" (learned from frame 0) or "mog2"
+    foreground_roi_margin_px: float = (
+        30.0  # foreground kept this close to the last estimate (0: all)
+    )
     likelihood: dict = field(default_factory=dict)  # LikelihoodConfig fields
     cues: dict = field(default_factory=dict)  # CueConfig fields
     # --- track quality ---
@@ -68,6 +79,14 @@ class TrackerConfig:
         check(self.method in ("mcnm", "condensation"), "method", "'mcnm' or 'condensation'")
         check(self.estimate in ("best", "mean"), "estimate", "'best' or 'mean'")
         check(self.foreground in ("skin", "mog2"), "foreground", "'skin' or 'mog2'")
+        check(self.hidden_samples in ("clutter", "drop"), "hidden_samples", "'clutter' or 'drop'")
+        for name in ("prior_rot_deg", "prior_trans_mm", "prior_finger_deg"):
+            v = getattr(self, name)
+            check(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0,
+                name,
+                "a non-negative number (0: no prior)",
+            )
         for name in (
             "finger_simplices",
             "global_simplices",
@@ -108,6 +127,12 @@ class TrackerConfig:
                 "a positive number",
             )
         check(0 <= self.velocity_damping <= 1, "velocity_damping", "in [0, 1]")
+        check(
+            isinstance(self.foreground_roi_margin_px, (int, float))
+            and 0 <= self.foreground_roi_margin_px <= 10000,
+            "foreground_roi_margin_px",
+            "a number of pixels in [0, 10000]",
+        )
         check(0 <= self.lost_quality <= 1, "lost_quality", "in [0, 1]")
         check(
             isinstance(self.num_samples, int) and 64 <= self.num_samples <= 5000,
@@ -129,6 +154,18 @@ class TrackerConfig:
 
     def cue_config(self) -> _core.CueConfig:
         return _apply(_core.CueConfig(), self.cues, "cues")
+
+    def prior_sigma(self):
+        """(26,) temporal prior std (rad, mm; 0 = none), or None when every group is off."""
+        import numpy as np
+
+        if not (self.prior_rot_deg or self.prior_trans_mm or self.prior_finger_deg):
+            return None
+        return np.array(
+            [np.radians(self.prior_rot_deg)] * 3
+            + [self.prior_trans_mm] * 3
+            + [np.radians(self.prior_finger_deg)] * 20
+        )
 
     def projection_config(self) -> _core.ProjectionConfig:
         p = _core.ProjectionConfig()

@@ -98,6 +98,8 @@ class Tracker:
         self.particles = None  # (N, 26)
         self.log_weights = None  # (N,)
         self.history: list[np.ndarray] = []
+        self._frames_seen = 0
+        self._hidden_log = 0.0
 
     # ---- observation ----------------------------------------------------------
     def _check_frame(self, frame: np.ndarray) -> np.ndarray:
@@ -114,11 +116,29 @@ class Tracker:
         return frame
 
     def observe(self, frame: np.ndarray) -> _core.Observation:
+        """Image cues of a frame. The foreground is kept only near the last estimate
+        (``foreground_roi_margin_px``): skin-coloured clutter elsewhere says nothing about
+        the hand but would dominate the XOR area of the silhouette term."""
         frame = self._check_frame(frame)
         if self.config.foreground == "mog2":
             fg = self.background.apply(frame, self.cues)
-            return _core.Observation.from_frame(frame, foreground=fg, config=self.cues)
-        return _core.Observation.from_frame(frame, config=self.cues, skin=self.skin)
+        else:
+            fg = self.skin.classify(frame, self.cues)
+        margin = self.config.foreground_roi_margin_px
+        if margin > 0 and self.history:
+            x0, y0, x1, y1 = self._bbox(self.history[-1])
+            roi = np.zeros_like(fg)
+            h, w = fg.shape
+            roi[
+                max(0, int(y0 - margin)) : min(h, int(y1 + margin) + 1),
+                max(0, int(x0 - margin)) : min(w, int(x1 + margin) + 1),
+            ] = 1
+            fg = fg * roi
+        return _core.Observation.from_frame(frame, foreground=fg, config=self.cues)
+
+    def _bbox(self, state: np.ndarray) -> tuple[float, float, float, float]:
+        pts = np.vstack([p for p in self.projector.outlines(state) if len(p)])
+        return pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(), pts[:, 1].max()
 
     def learn_appearance(self, frame: np.ndarray, state: np.ndarray) -> None:
         """Learn the skin model from ``frame`` with the model silhouette of ``state`` as the
@@ -157,6 +177,12 @@ class Tracker:
         if self.particles is None:
             raise RuntimeError("call initialise() before step()")
         obs = self.observe(frame)
+        self._hidden_log = (
+            _core.clutter_edge_log(self.evaluator, obs, 4096, self._frames_seen)
+            if self.config.hidden_samples == "clutter"
+            else 0.0
+        )
+        self._frames_seen += 1
         if self.config.predict_velocity and len(self.history) >= 2:
             self._predict()
         if self.config.method == "mcnm":
@@ -165,13 +191,14 @@ class Tracker:
             nfev = self._condensation(obs)
         est = self._estimate()
         parts = self.evaluator.parts(obs, est)
+        ll = float(_core.tracking_log_likelihood(self.evaluator, obs, est, self._hidden_log)[0])
         denom = obs.foreground_count + parts.model_area_px
         quality = 1.0 - parts.xor_px / denom if denom > 0 else 0.0
         self.history.append(est.copy())
         self.history = self.history[-3:]
         return FrameEstimate(
             state=est,
-            log_likelihood=parts.log_likelihood,
+            log_likelihood=ll,
             quality=float(quality),
             lost=bool(quality < self.config.lost_quality),
             nfev=int(nfev),
@@ -223,11 +250,12 @@ class Tracker:
         theta = starts[:, 6:]
         min_std = np.radians(c.finger_min_step_deg)
         simplices = np.repeat(theta[:, None, :], 21, axis=1)
-        if self.feasible is not None:
-            idx, _ = self.feasible.knn(theta, c.finger_neighbours)
-            samples = np.asarray(self.feasible.samples)
+        psi = self.feasible if c.use_feasible_space else None
+        if psi is not None:
+            idx, _ = psi.knn(theta, c.finger_neighbours)
+            samples = np.asarray(psi.samples)
         for i in range(m):
-            if self.feasible is not None:
+            if psi is not None:
                 vt, std = _local_directions(samples[idx[i]], min_std)
             else:
                 vt, std = np.eye(20), np.full(20, np.radians(8.0))
@@ -251,6 +279,8 @@ class Tracker:
             max_iter_continuous=c.max_iter_continuous if free == FINGERS else c.max_iter_global,
             adaptive=c.adaptive_coefficients,
             num_threads=c.threads,
+            hidden_sample_log=self._hidden_log,
+            prior_sigma=c.prior_sigma(),
         )
 
     def _mcnm(self, obs) -> int:
@@ -302,5 +332,7 @@ class Tracker:
         x += self.rng.standard_normal(x.shape) * sigma
         x = np.clip(x, DOF_LOWER, DOF_UPPER)
         self.particles = x
-        self.log_weights = self.evaluator.log_likelihood(obs, x, num_threads=c.threads)
+        self.log_weights = _core.tracking_log_likelihood(
+            self.evaluator, obs, x, self._hidden_log, num_threads=c.threads
+        )
         return n

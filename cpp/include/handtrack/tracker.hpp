@@ -11,11 +11,57 @@
 
 namespace handtrack {
 
+// How the tracker scores a state, on top of the Sec. 5 likelihood.
+//
+// Hidden edge samples: the paper drops them from the product of Eq. 5, but
+// log p_k is positive on average even for a wrong hypothesis (clutter edges
+// fall in the search window), so a pose that shows more outline scores
+// higher just for showing it — a bias towards open, unoccluded hands that
+// loses curled fingers. Crediting each hidden sample with the log p_k a
+// sample at a random place in this frame gets (`hidden_sample_log`, from
+// clutter_edge_log) removes that bias in expectation.
+//
+// Temporal prior (beyond the paper; off when prior_sigma is empty): a
+// Gaussian around each search's start state, sigma per DOF (rad, mm); <= 0
+// or inf leaves that DOF free.
+struct ScoreOptions {
+  double hidden_sample_log = 0.0;
+  Eigen::VectorXd prior_sigma;  // (26,) or empty
+};
+
+// Mean log p_k (Sec. 5 edge term) of `count` samples at random positions and
+// normal directions over the image: what a sample on clutter alone scores.
+// Deterministic for a given seed.
+double clutter_edge_log(const Observation& obs, const LikelihoodModel& model, int count = 4096,
+                        unsigned seed = 0);
+
+// log p(z | x) with hidden samples credited as in ScoreOptions (no prior).
+double tracking_log_likelihood(const HandEvaluator& evaluator, const Observation& obs,
+                               const double* state, const ScoreOptions& score, ProjectedHand& ws);
+
+// The NM objective of one search: -(tracking log-likelihood) + limit
+// penalty + temporal prior around `prior_mean` (26 values).
+class TrackingObjective : public Objective {
+ public:
+  TrackingObjective(const HandEvaluator& evaluator, const Observation& obs,
+                    const ScoreOptions& score, const double* prior_mean);
+  int dim() const override { return kStateDim; }
+  double evaluate(const double* x) override;
+
+ private:
+  const HandEvaluator& evaluator_;
+  const Observation& obs_;
+  const ScoreOptions& score_;
+  Eigen::VectorXd prior_mean_;
+  ProjectedHand ws_;
+};
+
 struct StageOptions {
   std::vector<int> free;         // state indices searched (e.g. 6..25 fingers, 0..5 global)
   bool two_stage = false;        // NM^d then NM^c (Eq. 2); false: NM^c only
   NelderMeadOptions discrete;    // NM^d (its `feasible` must be set when two_stage)
   NelderMeadOptions continuous;  // NM^c
+  ScoreOptions score;
 };
 
 struct StageResult {

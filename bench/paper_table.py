@@ -1,0 +1,118 @@
+"""The paper's claim, measured: MCNM vs CONDENSATION-5000 and two ablations on
+synthetic sequences with ground truth.
+
+Usage: python bench/paper_table.py [--frames 150] [--sequences paper fist ...]
+                                   [--methods mcnm condensation mcnm_nmc_only mcnm_no_psi]
+                                   [--out bench/out/paper_table]
+
+Per method: mean 2-D keypoint error (px), mean 3-D error (mm), mean joint-angle
+error (deg), lost frames (mean 2-D error > 0.2 x the ground-truth wrist-to-
+middle-MCP length in px), first lost frame, seconds per frame. The last line
+is one JSON object of named figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import handtrack as ht
+import numpy as np
+from handtrack.config import TrackerConfig
+from handtrack.metrics import evaluate_track
+from handtrack.pipeline import load_feasible_space, track
+from handtrack.synth import make_sequence
+
+METHODS = {
+    "mcnm": {},  # the paper's configuration: 30 finger + 10 global simplices, NM^d -> NM^c
+    "condensation": {"method": "condensation", "condensation_particles": 5000},
+    "mcnm_nmc_only": {"two_stage": False},  # ablation: continuous NM only over theta
+    "mcnm_no_psi": {"use_feasible_space": False},  # ablation: no feasible space at all
+}
+SEQUENCES = ["paper", "palm_rotation", "fast_fingers", "fist", "approach_retreat"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--frames", type=int, default=150)
+    ap.add_argument("--sequences", nargs="+", default=SEQUENCES)
+    ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
+    ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--config", type=Path, help="base TrackerConfig JSON for every method")
+    args = ap.parse_args()
+    base = json.loads(args.config.read_text()) if args.config else {}
+    args.out.mkdir(parents=True, exist_ok=True)
+    feasible = load_feasible_space(TrackerConfig(), seed=args.seed)
+    rows = {m: [] for m in args.methods}
+    for name in args.sequences:
+        seq = args.out / "sequences" / f"{name}_{args.frames}"
+        if not (seq / "gt.json").exists():
+            make_sequence(name, seq, n_frames=args.frames, seed=args.seed)
+        camera = ht.Camera.from_json(seq / "camera.json")
+        for method in args.methods:
+            config = TrackerConfig(**{**base, **METHODS[method]})
+            out = args.out / f"{name}_{method}.json"
+            t = time.perf_counter()
+            summary = track(
+                seq / "frames",
+                seq / "camera.json",
+                seq / "init.json",
+                out,
+                config=config,
+                seed=args.seed,
+                progress=False,
+                feasible=feasible,
+            )
+            seconds = time.perf_counter() - t
+            _, s = evaluate_track(out, seq / "gt.json", camera)
+            s.update(
+                sequence=name,
+                s_per_frame=seconds / summary.frames,
+                evals_per_frame=summary.evaluations / summary.frames,
+            )
+            rows[method].append(s)
+            print(
+                f"{name:17s} {method:14s} px {s['mean_px']:7.2f}  mm {s['mean_mm']:7.1f}  "
+                f"deg {s['mean_angle_deg']:6.1f}  lost {s['lost_pct']:5.1f}%  first lost "
+                f"{s['first_lost']!s:>4}  s/frame {s['s_per_frame']:.3f}",
+                flush=True,
+            )
+    print()
+    print(
+        f"{'method':14s} {'px':>7s} {'mm':>7s} {'deg':>6s} {'lost %':>7s} {'s/frame':>8s}"
+        f" {'frames/s':>8s} {'evals/frame':>11s}"
+    )
+    figures = {"frames_per_sequence": args.frames, "sequences": args.sequences}
+    for method, rs in rows.items():
+        px = float(np.mean([r["mean_px"] for r in rs]))
+        mm = float(np.mean([r["mean_mm"] for r in rs]))
+        deg = float(np.mean([r["mean_angle_deg"] for r in rs]))
+        lost = float(np.mean([r["lost_pct"] for r in rs]))
+        spf = float(np.mean([r["s_per_frame"] for r in rs]))
+        epf = float(np.mean([r["evals_per_frame"] for r in rs]))
+        print(
+            f"{method:14s} {px:7.2f} {mm:7.1f} {deg:6.1f} {lost:7.1f} {spf:8.3f} {1 / spf:8.2f}"
+            f" {epf:11.0f}"
+        )
+        figures.update(
+            {
+                f"{method}_mean_px": px,
+                f"{method}_mean_mm": mm,
+                f"{method}_mean_deg": deg,
+                f"{method}_lost_pct": lost,
+                f"{method}_fps": 1 / spf,
+                f"{method}_evals_per_frame": epf,
+            }
+        )
+        paper = [r for r in rs if r["sequence"] == "paper"]
+        if paper:
+            figures[f"{method}_paper_lost_frames"] = paper[0]["lost_frames"]
+            figures[f"{method}_paper_first_lost"] = paper[0]["first_lost"]
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,51 @@
+"""Track a video with your own loop, using the library API directly.
+
+    python examples/track_frame_by_frame.py INPUT camera.json init.json [--frames N]
+
+INPUT is a video file or a folder of frames; init.json holds frame 0's 21
+keypoints (DESIGN.md). Prints the wrist position and index-finger angles per
+frame; a real application would drive a robot hand or an avatar here.
+"""
+
+import argparse
+
+import handtrack as ht
+import numpy as np
+from handtrack.config import TrackerConfig
+from handtrack.frames import FrameSource
+from handtrack.io import read_init
+from handtrack.pipeline import initial_fit, load_feasible_space
+from handtrack.tracker import Tracker
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("input")
+    ap.add_argument("camera")
+    ap.add_argument("init")
+    ap.add_argument("--frames", type=int, default=None)
+    args = ap.parse_args()
+
+    camera = ht.Camera.from_json(args.camera)
+    fit = initial_fit(read_init(args.init), camera)  # model shape + frame-0 state
+    config = TrackerConfig(max_alternations=1)  # lighter than the paper's default
+    tracker = Tracker(fit.model, camera, config, load_feasible_space(config), seed=0)
+    index_flex = [ht.DOF_NAMES.index(n) for n in ("index_mcp_flex", "index_pip_flex")]
+    with FrameSource(args.input) as frames:
+        for i, frame in frames:
+            if args.frames is not None and i >= args.frames:
+                break
+            if i == 0:
+                tracker.initialise(frame, fit.state)
+            est = tracker.step(frame)
+            wrist = est.state[3:6]
+            angles = np.degrees(est.state[index_flex])
+            print(
+                f"frame {i:4d}  wrist {np.round(wrist, 1)} mm  index MCP/PIP "
+                f"{angles[0]:5.1f} {angles[1]:5.1f} deg  quality {est.quality:.2f}"
+                f"{'  LOST' if est.lost else ''}"
+            )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,63 @@
+"""The scripts in examples/ stay working: each runs on real (rendered) data."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import bvh
+import handtrack as ht
+import numpy as np
+import pytest
+from handtrack.glove import save_angles
+from handtrack.synth import make_sequence
+from handtrack.synthetic_glove import generate
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def run(script, *args):
+    r = subprocess.run(
+        [sys.executable, str(EXAMPLES / script), *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ex") / "paper"
+    make_sequence("paper", out, n_frames=3, seed=2)
+    return out
+
+
+def test_track_frame_by_frame(seq):
+    out = run(
+        "track_frame_by_frame.py",
+        seq / "frames",
+        seq / "camera.json",
+        seq / "init.json",
+        "--frames",
+        3,
+    )
+    assert out.count("frame ") == 3 and "wrist" in out
+
+
+def test_build_feasible_space(tmp_path):
+    theta = generate(500, rng=np.random.default_rng(0))
+    rec = tmp_path / "rec.csv"
+    save_angles(rec, theta)
+    out = run("build_feasible_space.py", rec, tmp_path / "psi.flann")
+    assert "saved" in out
+    space = ht.FeasibleSpace.load(str(tmp_path / "psi.flann"))
+    assert space.size <= 500 and space.dim == 20
+
+
+def test_export_bvh(seq, tmp_path):
+    gt = seq / "gt.json"  # gt.json is in the result.json format
+    out = tmp_path / "m.bvh"
+    run("export_bvh.py", gt, out)
+    mocap = bvh.Bvh(out.read_text())
+    assert mocap.nframes == 3
