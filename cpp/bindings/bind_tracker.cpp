@@ -25,10 +25,19 @@ NelderMeadOptions stage_options(double eps, int max_iter, bool adaptive, int n,
   return o;
 }
 
-ScoreOptions score_options(double hidden_sample_log, const py::object& prior_sigma) {
+ScoreOptions score_options(const std::string& hidden, double hidden_sample_log,
+                           const py::object& prior_sigma) {
   if (!std::isfinite(hidden_sample_log))
     throw py::value_error("hidden_sample_log: expected a finite number");
   ScoreOptions s;
+  if (hidden == "drop")
+    s.hidden = ScoreOptions::Hidden::kDrop;
+  else if (hidden == "constant")
+    s.hidden = ScoreOptions::Hidden::kConstant;
+  else if (hidden == "mean")
+    s.hidden = ScoreOptions::Hidden::kMean;
+  else
+    throw py::value_error("hidden: expected 'drop', 'constant' or 'mean', got '" + hidden + "'");
   s.hidden_sample_log = hidden_sample_log;
   if (!prior_sigma.is_none()) {
     auto a = as_rows(prior_sigma, kStateDim, "prior_sigma");
@@ -105,7 +114,7 @@ void bind_tracker(py::module_& m) {
   m.def(
       "tracking_log_likelihood",
       [](const HandEvaluator& e, const Observation& obs, const py::object& states,
-         double hidden_sample_log, int num_threads) {
+         const std::string& hidden, double hidden_sample_log, int num_threads) {
         auto arr = as_rows(states, kStateDim, "states");
         require_finite(arr, "states");
         if (obs.width != e.projector().camera().width ||
@@ -113,7 +122,7 @@ void bind_tracker(py::module_& m) {
           throw py::value_error("observation: expected the camera's image size");
         for (py::ssize_t i = 0; i < arr.shape(0); ++i)
           HandModel::check_state(arr.data() + i * kStateDim, "states");
-        const ScoreOptions score = score_options(hidden_sample_log, py::none());
+        const ScoreOptions score = score_options(hidden, hidden_sample_log, py::none());
         Eigen::VectorXd out(arr.shape(0));
         const double* x = arr.data();
         const py::ssize_t n = arr.shape(0);
@@ -130,7 +139,7 @@ void bind_tracker(py::module_& m) {
         }
         return out;
       },
-      py::arg("evaluator"), py::arg("observation"), py::arg("states"),
+      py::arg("evaluator"), py::arg("observation"), py::arg("states"), py::arg("hidden") = "mean",
       py::arg("hidden_sample_log") = 0.0, py::arg("num_threads") = 0,
       "states (N, 26) -> log p(z | x) with each hidden sample credited hidden_sample_log");
   m.def(
@@ -139,7 +148,7 @@ void bind_tracker(py::module_& m) {
          const py::object& simplices, std::vector<int> free, bool two_stage,
          const FeasibleSpace* feasible, double eps_discrete, double eps_continuous,
          int max_iter_discrete, int max_iter_continuous, bool adaptive, int num_threads,
-         double hidden_sample_log, const py::object& prior_sigma) {
+         const std::string& hidden, double hidden_sample_log, const py::object& prior_sigma) {
         auto fixed = as_rows(fixed_states, kStateDim, "fixed_states");
         require_finite(fixed, "fixed_states");
         auto s = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(simplices);
@@ -164,7 +173,7 @@ void bind_tracker(py::module_& m) {
         o.discrete = stage_options(eps_discrete, max_iter_discrete, adaptive, int(n), feasible);
         o.continuous =
             stage_options(eps_continuous, max_iter_continuous, adaptive, int(n), nullptr);
-        o.score = score_options(hidden_sample_log, prior_sigma);
+        o.score = score_options(hidden, hidden_sample_log, prior_sigma);
         std::vector<StageResult> r;
         {
           py::gil_scoped_release release;
@@ -198,14 +207,15 @@ void bind_tracker(py::module_& m) {
       py::arg("free"), py::arg("two_stage") = false, py::arg("feasible") = nullptr,
       py::arg("eps_discrete") = 1e-2, py::arg("eps_continuous") = 1e-4,
       py::arg("max_iter_discrete") = 100, py::arg("max_iter_continuous") = 200,
-      py::arg("adaptive") = true, py::arg("num_threads") = 0, py::arg("hidden_sample_log") = 0.0,
-      py::arg("prior_sigma") = py::none(),
+      py::arg("adaptive") = true, py::arg("num_threads") = 0, py::arg("hidden") = "mean",
+      py::arg("hidden_sample_log") = 0.0, py::arg("prior_sigma") = py::none(),
       R"doc(One tracker stage: M Nelder-Mead searches on all cores (GIL released).
 
 fixed_states (M, 26): each search's start; entries outside `free` stay fixed.
 simplices (M, n+1, n): initial simplices over the `free` entries.
 two_stage: NM^d (vertices snapped to `feasible`) then NM^c (Eq. 2); else NM^c only.
-hidden_sample_log: log p_k credited to each hidden edge sample (see clutter_edge_log);
+hidden: how hidden edge samples score ('drop' as the paper, 'constant' = hidden_sample_log
+each, 'mean' = the mean of the visible ones; see tracker.hpp);
 prior_sigma: None or (26,) temporal prior std around each start (<= 0: none).
 Returns a dict: state (M, 26) Eq. 4 centroids, best_state, log_likelihood (M,)
 at the centroid, best_objective, converged (Eq. 3), nit, nfev.)doc");

@@ -22,8 +22,8 @@ LikelihoodParts HandEvaluator::evaluate(const Observation& obs, const double* st
                           int(ws.silhouette.size()), likelihood_);
 }
 
-double HandEvaluator::objective(const Observation& obs, const double* state,
-                                ProjectedHand& ws) const {
+double HandEvaluator::objective(const Observation& obs, const double* state, ProjectedHand& ws,
+                                LikelihoodParts* parts) const {
   std::array<double, kStateDim> x;
   double penalty = 0;
   for (int i = 0; i < kStateDim; ++i) {
@@ -32,10 +32,9 @@ double HandEvaluator::objective(const Observation& obs, const double* state,
     penalty += d * d;
   }
   if (!std::isfinite(penalty)) return std::numeric_limits<double>::infinity();
-  projector_.project(x.data(), ws);
-  return -handtrack::log_likelihood(obs, ws.samples.data(), int(ws.samples.size()),
-                                    ws.silhouette.data(), int(ws.silhouette.size()), likelihood_) +
-         kLimitPenalty * penalty;
+  const LikelihoodParts p = evaluate(obs, x.data(), ws);
+  if (parts) *parts = p;
+  return -p.log_likelihood + kLimitPenalty * penalty;
 }
 
 Eigen::VectorXd HandEvaluator::log_likelihood(const Observation& obs,

@@ -32,16 +32,29 @@ double clutter_edge_log(const Observation& obs, const LikelihoodModel& model, in
 }
 
 namespace {
-double hidden_credit(const HandEvaluator& evaluator, const ScoreOptions& score, int visible) {
-  const int k = evaluator.projector().config().num_samples;
-  return evaluator.likelihood().config().edge_weight * score.hidden_sample_log * (k - visible);
+// What the hidden samples add to log p under the ScoreOptions policy.
+double hidden_credit(const HandEvaluator& evaluator, const ScoreOptions& score,
+                     const LikelihoodParts& parts) {
+  const int hidden = evaluator.projector().config().num_samples - parts.visible_samples;
+  double per_sample = 0;
+  switch (score.hidden) {
+    case ScoreOptions::Hidden::kDrop:
+      return 0.0;
+    case ScoreOptions::Hidden::kConstant:
+      per_sample = score.hidden_sample_log;
+      break;
+    case ScoreOptions::Hidden::kMean:
+      per_sample = parts.visible_samples > 0 ? parts.edge_log / parts.visible_samples : 0.0;
+      break;
+  }
+  return evaluator.likelihood().config().edge_weight * per_sample * hidden;
 }
 }  // namespace
 
 double tracking_log_likelihood(const HandEvaluator& evaluator, const Observation& obs,
                                const double* state, const ScoreOptions& score, ProjectedHand& ws) {
   const LikelihoodParts p = evaluator.evaluate(obs, state, ws);
-  return p.log_likelihood + hidden_credit(evaluator, score, p.visible_samples);
+  return p.log_likelihood + hidden_credit(evaluator, score, p);
 }
 
 TrackingObjective::TrackingObjective(const HandEvaluator& evaluator, const Observation& obs,
@@ -52,8 +65,9 @@ TrackingObjective::TrackingObjective(const HandEvaluator& evaluator, const Obser
       prior_mean_(Eigen::Map<const Eigen::VectorXd>(prior_mean, kStateDim)) {}
 
 double TrackingObjective::evaluate(const double* x) {
-  double f = evaluator_.objective(obs_, x, ws_);  // -log p + limit penalty; fills ws_
-  f -= hidden_credit(evaluator_, score_, ws_.num_visible);
+  LikelihoodParts parts;
+  double f = evaluator_.objective(obs_, x, ws_, &parts);  // -log p + limit penalty
+  if (std::isfinite(f)) f -= hidden_credit(evaluator_, score_, parts);
   if (score_.prior_sigma.size() == kStateDim) {
     for (int i = 0; i < kStateDim; ++i) {
       const double s = score_.prior_sigma[i];

@@ -40,9 +40,10 @@ class TrackerConfig:
     use_feasible_space: bool = True  # False: the "without Psi" ablation (NM^c over theta)
     two_stage: bool = True  # False: the "NM^c only" ablation (continuous search from Psi starts)
     estimate: str = "best"  # "best" particle or weighted "mean" (rotations averaged properly)
-    # Hidden edge samples score like a sample on this frame's clutter ("clutter"), or are
-    # dropped from Eq. 5 as in the paper ("drop"), which favours poses that show more outline.
-    hidden_samples: str = "clutter"
+    # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
+    # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
+    # in the paper (which favours poses that show more outline).
+    hidden_samples: str = "mean"
     # Temporal prior around each search's start (beyond the paper); 0 turns a group off.
     prior_rot_deg: float = 0.0
     prior_trans_mm: float = 0.0
@@ -79,7 +80,8 @@ class TrackerConfig:
         check(self.method in ("mcnm", "condensation"), "method", "'mcnm' or 'condensation'")
         check(self.estimate in ("best", "mean"), "estimate", "'best' or 'mean'")
         check(self.foreground in ("skin", "mog2"), "foreground", "'skin' or 'mog2'")
-        check(self.hidden_samples in ("clutter", "drop"), "hidden_samples", "'clutter' or 'drop'")
+        check(self.hidden_samples in ("mean", "constant", "drop"), "hidden_samples",
+              "'mean', 'constant' or 'drop'")
         for name in ("prior_rot_deg", "prior_trans_mm", "prior_finger_deg"):
             v = getattr(self, name)
             check(

@@ -179,7 +179,7 @@ class Tracker:
         obs = self.observe(frame)
         self._hidden_log = (
             _core.clutter_edge_log(self.evaluator, obs, 4096, self._frames_seen)
-            if self.config.hidden_samples == "clutter"
+            if self.config.hidden_samples == "constant"
             else 0.0
         )
         self._frames_seen += 1
@@ -191,7 +191,9 @@ class Tracker:
             nfev = self._condensation(obs)
         est = self._estimate()
         parts = self.evaluator.parts(obs, est)
-        ll = float(_core.tracking_log_likelihood(self.evaluator, obs, est, self._hidden_log)[0])
+        ll = float(_core.tracking_log_likelihood(
+            self.evaluator, obs, est, self.config.hidden_samples, self._hidden_log
+        )[0])
         denom = obs.foreground_count + parts.model_area_px
         quality = 1.0 - parts.xor_px / denom if denom > 0 else 0.0
         self.history.append(est.copy())
@@ -279,6 +281,7 @@ class Tracker:
             max_iter_continuous=c.max_iter_continuous if free == FINGERS else c.max_iter_global,
             adaptive=c.adaptive_coefficients,
             num_threads=c.threads,
+            hidden=c.hidden_samples,
             hidden_sample_log=self._hidden_log,
             prior_sigma=c.prior_sigma(),
         )
@@ -333,6 +336,6 @@ class Tracker:
         x = np.clip(x, DOF_LOWER, DOF_UPPER)
         self.particles = x
         self.log_weights = _core.tracking_log_likelihood(
-            self.evaluator, obs, x, self._hidden_log, num_threads=c.threads
+            self.evaluator, obs, x, c.hidden_samples, self._hidden_log, num_threads=c.threads
         )
         return n

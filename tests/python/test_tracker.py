@@ -85,7 +85,7 @@ def test_resampling_is_proportional_and_guarded():
 
 
 def test_average_states_averages_rotations_properly():
-    r = Rotation.from_euler("z", [170, -170], degrees=True).as_rotvec()
+    r = Rotation.from_euler("z", [[170], [-170]], degrees=True).as_rotvec()
     states = np.zeros((2, 26))
     states[:, 0:3] = r
     states[:, 5] = [400, 500]

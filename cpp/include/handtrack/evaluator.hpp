@@ -31,7 +31,9 @@ class HandEvaluator {
   // Objective f(x) = -log p(z | x) (Eq. 5 in log space), plus a quadratic
   // penalty outside the joint limits (the state is clamped into the limits
   // before it is evaluated, so the search sees a continuous, bounded cost).
-  double objective(const Observation& obs, const double* state, ProjectedHand& ws) const;
+  // `parts`, if given, receives the likelihood's terms at the clamped state.
+  double objective(const Observation& obs, const double* state, ProjectedHand& ws,
+                   LikelihoodParts* parts = nullptr) const;
 
   // Penalty weight per rad² (or mm²) outside the limits.
   static constexpr double kLimitPenalty = 1e4;

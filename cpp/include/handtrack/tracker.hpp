@@ -14,19 +14,26 @@ namespace handtrack {
 // How the tracker scores a state, on top of the Sec. 5 likelihood.
 //
 // Hidden edge samples: the paper drops them from the product of Eq. 5, but
-// log p_k is positive on average even for a wrong hypothesis (clutter edges
-// fall in the search window), so a pose that shows more outline scores
-// higher just for showing it — a bias towards open, unoccluded hands that
-// loses curled fingers. Crediting each hidden sample with the log p_k a
-// sample at a random place in this frame gets (`hidden_sample_log`, from
-// clutter_edge_log) removes that bias in expectation.
+// log p_k is positive on average even for a wrong hypothesis (clutter and
+// the hand's own inner edges fall in the search window), so a pose that
+// shows more outline scores higher just for showing it — a bias towards
+// open, unoccluded hands that loses curled fingers. The policies:
+//   kDrop:     as the paper (hidden samples contribute nothing);
+//   kConstant: each hidden sample scores `hidden_sample_log` (e.g. what a
+//              random sample scores on this frame, clutter_edge_log);
+//   kMean:     each hidden sample scores the mean log p_k of the visible
+//              ones, i.e. the edge term is K times the mean over visible
+//              samples: a match quality that no longer grows with the
+//              amount of outline shown.
 //
 // Temporal prior (beyond the paper; off when prior_sigma is empty): a
 // Gaussian around each search's start state, sigma per DOF (rad, mm); <= 0
 // or inf leaves that DOF free.
 struct ScoreOptions {
-  double hidden_sample_log = 0.0;
-  Eigen::VectorXd prior_sigma;  // (26,) or empty
+  enum class Hidden { kDrop, kConstant, kMean };
+  Hidden hidden = Hidden::kMean;
+  double hidden_sample_log = 0.0;  // kConstant only
+  Eigen::VectorXd prior_sigma;     // (26,) or empty
 };
 
 // Mean log p_k (Sec. 5 edge term) of `count` samples at random positions and
