@@ -33,7 +33,10 @@ void bind_projection(py::module_& m) {
       .def_readwrite("circle_points", &ProjectionConfig::circle_points,
                      "points per frustum cap circle")
       .def_readwrite("near_mm", &ProjectionConfig::near_mm)
-      .def_readwrite("occlusion_tolerance_mm", &ProjectionConfig::occlusion_tolerance_mm);
+      .def_readwrite("occlusion_tolerance_mm", &ProjectionConfig::occlusion_tolerance_mm)
+      .def_readwrite("general_hull", &ProjectionConfig::general_hull,
+                     "frustum outlines by the general convex hull instead of the direct merge of "
+                     "the two cap polygons (same result, slower; for tests and benchmarks)");
 
   py::class_<Projector>(m, "Projector", "Projects hand states into the image.")
       .def(py::init<const HandModel&, const Camera&, const ProjectionConfig&>(), py::arg("model"),

@@ -69,46 +69,147 @@ void insertion_sort(const HullInput& h, uint8_t* idx, int n) {
   }
 }
 
-// Andrew's monotone chain on points already sorted by (x, y). Written here
-// (not cv::convexHull) because we must carry each vertex's depth and cap tag
-// along, and it runs ~16 times per likelihood evaluation on <= 128 points
-// with no allocation.
-void convex_hull_sorted(const HullInput& h, const uint8_t* idx, int n, Outline& out) {
-  std::array<int, kMaxOutlineVertices + 1> hull;
-  int k = 0;
-  for (int i = 0; i < n; ++i) {  // lower chain
-    const int p = idx[i];
-    while (k >= 2 && h.cross(hull[k - 2], hull[k - 1], p) <= 0) --k;
-    hull[k++] = p;
-  }
-  for (int i = n - 2, lower = k + 1; i >= 0; --i) {  // upper chain
-    const int p = idx[i];
-    while (k >= lower && h.cross(hull[k - 2], hull[k - 1], p) <= 0) --k;
-    hull[k++] = p;
-  }
-  out.size = std::max(k - 1, 0);
-  out.perimeter_px = 0;
+// The outline's vertices idx[0..n) (counter-clockwise) with their depth,
+// cap tag, bounding box and perimeter.
+void write_outline(const HullInput& h, const uint8_t* idx, int n, Outline& out) {
+  out.size = n;
   double x_min = std::numeric_limits<double>::infinity(), y_min = x_min;
-  double x_max = -x_min, y_max = -x_min;
-  for (int i = 0; i < out.size; ++i) {
-    const int p = hull[i];
-    out.px[i] = Eigen::Vector2d(h.x[p], h.y[p]);
+  double x_max = -x_min, y_max = -x_min, perimeter = 0;
+  for (int i = 0; i < n; ++i) {
+    const int p = idx[i], q = idx[i + 1 == n ? 0 : i + 1];
+    const double x = h.x[p], y = h.y[p];
+    out.px[i] = Eigen::Vector2d(x, y);
     out.depth_mm[i] = h.depth[p];
     out.cap[i] = h.cap[p];
-    x_min = std::min(x_min, h.x[p]);
-    x_max = std::max(x_max, h.x[p]);
-    y_min = std::min(y_min, h.y[p]);
-    y_max = std::max(y_max, h.y[p]);
+    x_min = std::min(x_min, x);
+    x_max = std::max(x_max, x);
+    y_min = std::min(y_min, y);
+    y_max = std::max(y_max, y);
+    const double dx = h.x[q] - x, dy = h.y[q] - y;
+    perimeter += std::sqrt(dx * dx + dy * dy);
   }
   out.x_min = x_min;
   out.x_max = x_max;
   out.y_min = y_min;
   out.y_max = y_max;
-  for (int i = 0; i < out.size; ++i) {
-    const int p = hull[i], q = hull[i + 1];  // hull[size] == hull[0]
-    const double dx = h.x[q] - h.x[p], dy = h.y[q] - h.y[p];
-    out.perimeter_px += std::sqrt(dx * dx + dy * dy);
+  out.perimeter_px = perimeter;
+}
+
+// Andrew's monotone chain on points already sorted by (x, y). Written here
+// (not cv::convexHull) because we must carry each vertex's depth and cap tag
+// along, and it runs on <= 128 points with no allocation. Used for the palm
+// slab and as the fallback of frustum_outline.
+void convex_hull_sorted(const HullInput& h, const uint8_t* idx, int n, Outline& out) {
+  std::array<uint8_t, kMaxOutlineVertices + 1> hull;
+  int k = 0;
+  for (int i = 0; i < n; ++i) {  // lower chain
+    const int p = idx[i];
+    while (k >= 2 && h.cross(hull[k - 2], hull[k - 1], p) <= 0) --k;
+    hull[k++] = uint8_t(p);
   }
+  for (int i = n - 2, lower = k + 1; i >= 0; --i) {  // upper chain
+    const int p = idx[i];
+    while (k >= lower && h.cross(hull[k - 2], hull[k - 1], p) <= 0) --k;
+    hull[k++] = uint8_t(p);
+  }
+  write_outline(h, hull.data(), std::max(k - 1, 0), out);
+}
+
+// Vertices first..first+m-1 in counter-clockwise order (positive area) into
+// ccw[0..m), if they form a strictly convex polygon in either orientation;
+// false otherwise (an edge-on cap, or rounding breaking convexity).
+bool ccw_convex_cycle(const HullInput& h, int first, int m, uint8_t* ccw) {
+  int sign = 0;
+  for (int i = 0; i < m; ++i) {
+    const int a = first + i, b = first + (i + 1) % m, c = first + (i + 2) % m;
+    const double t = h.cross(a, b, c);
+    const int s = (t > 0) - (t < 0);
+    if (s == 0 || (sign != 0 && s != sign)) return false;
+    sign = s;
+  }
+  for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + (sign > 0 ? i : (m - i) % m));
+  return true;
+}
+
+// The outline of a frustum: the convex hull of its two projected cap
+// polygons P and Q, each already convex and in cyclic order. Instead of a
+// general hull (sort + monotone chain, ~4 crosses per point and all the
+// bookkeeping), a rotating-calipers merge: sweep the outward normal
+// direction once around the circle, taking the edges of P and Q in the order
+// of their normals (one cross per edge decides which comes first); between
+// two consecutive edge normals each polygon's support vertex is fixed, and
+// the hull's is whichever lies further along the normal — the winner can
+// change at most once per interval (the intervals are shorter than pi), and
+// a change is a bridge edge (an outer tangent). One dot product per edge.
+// Handles overlap and containment (an end-on view: one cap always wins).
+// Returns false when the caps are not strictly convex or the sweep looks
+// inconsistent (rounding), so the caller falls back to the general hull.
+bool frustum_outline(const HullInput& h, int m, Outline& out) {
+  std::array<uint8_t, kMaxOutlineVertices / 2> P, Q;
+  if (!ccw_convex_cycle(h, 0, m, P.data()) || !ccw_convex_cycle(h, m, m, Q.data())) return false;
+  std::array<double, kMaxOutlineVertices / 2> pdx, pdy, qdx, qdy;
+  for (int i = 0; i < m; ++i) {
+    const int i1 = i + 1 == m ? 0 : i + 1;
+    pdx[i] = h.x[P[i1]] - h.x[P[i]];
+    pdy[i] = h.y[P[i1]] - h.y[P[i]];
+    qdx[i] = h.x[Q[i1]] - h.x[Q[i]];
+    qdy[i] = h.y[Q[i1]] - h.y[Q[i]];
+  }
+  // Start at P's edge 0, normal n0 = (dy, -dx); Q's support vertex there.
+  const double n0x = h.y[P[1]] - h.y[P[0]], n0y = h.x[P[0]] - h.x[P[1]];
+  int j0 = 0;
+  {
+    const double nx = n0x, ny = n0y;
+    double best = -std::numeric_limits<double>::infinity();
+    for (int j = 0; j < m; ++j) {
+      const double v = nx * h.x[Q[j]] + ny * h.y[Q[j]];
+      if (v > best) {
+        best = v;
+        j0 = j;
+      }
+    }
+  }
+  std::array<uint8_t, kMaxOutlineVertices + 1> hull;
+  int n = 0;
+  int ip = 0, jq = 0, jc = j0;              // P edges done, Q edges done, Q's current vertex
+  int p = P[0], q = Q[j0];                  // current support vertices
+  auto ahead = [&](double nx, double ny) {  // > 0: P's support beats Q's along n
+    return nx * (h.x[p] - h.x[q]) + ny * (h.y[p] - h.y[q]);
+  };
+  bool p_wins = ahead(n0x, n0y) >= 0;
+  hull[n++] = uint8_t(p_wins ? p : q);
+  while (ip < m || jq < m) {
+    const bool p_edge =
+        jq == m || (ip < m && pdx[ip] * qdy[jc] - pdy[ip] * qdx[jc] >= 0);  // P's normal first
+    const double s = p_edge ? ahead(pdy[ip], -pdx[ip]) : ahead(qdy[jc], -qdx[jc]);
+    if (n + 2 > 2 * m + 1) return false;  // more vertices than a hull can have: rounding
+    if (s > 0 && !p_wins) {
+      p_wins = true;
+      hull[n++] = uint8_t(p);
+    } else if (s < 0 && p_wins) {
+      p_wins = false;
+      hull[n++] = uint8_t(q);
+    }
+    if (p_edge) {
+      p = P[++ip == m ? 0 : ip];
+      if (p_wins) hull[n++] = uint8_t(p);
+    } else {
+      ++jq;
+      jc = jc + 1 == m ? 0 : jc + 1;
+      q = Q[jc];
+      if (!p_wins) hull[n++] = uint8_t(q);
+    }
+  }
+  if (n > 1 && hull[n - 1] == hull[0]) --n;  // the sweep ends where it began
+  if (n < 3) return false;
+  // Start at the (x, y)-smallest vertex, as the monotone chain does, so the
+  // edge samples (placed by arc length from vertex 0) are the same.
+  int first = 0;
+  for (int i = 1; i < n; ++i)
+    if (h.less(hull[i], hull[first])) first = i;
+  std::rotate(hull.begin(), hull.begin() + first, hull.begin() + n);
+  write_outline(h, hull.data(), n, out);
+  return true;
 }
 
 // floor and ceil of a value already clamped to a modest range (|v| < 2^30):
@@ -300,8 +401,11 @@ void Projector::project(const double* state, ProjectedHand& out) const {
 }
 
 void Projector::compute_outlines(ProjectedHand& out) const {
-  // Each cap circle is sorted by (x, y) in linear time and the two merged,
-  // the monotone chain's input: no O(n log n) sort of all 2m points.
+  // Frustums: the direct merge of the two convex cap polygons
+  // (frustum_outline). The palm slab, and frustums where that merge declines
+  // (an edge-on cap) or config.general_hull asks for it: each cap circle is
+  // sorted by (x, y) in linear time and the two merged, the monotone chain's
+  // input (no O(n log n) sort of all 2m points).
   HullInput h;
   std::array<std::array<uint8_t, kMaxOutlineVertices / 2>, 2> caps;
   std::array<uint8_t, kMaxOutlineVertices> order;
@@ -347,6 +451,10 @@ void Projector::compute_outlines(ProjectedHand& out) const {
           z_min = std::min(z_min, p.z());
           add(cap * m + i, p, int8_t(cap));
         }
+      }
+      if (z_min >= config_.near_mm && !config_.general_hull && frustum_outline(h, m, o)) {
+        o.z_min_mm = z_min;
+        continue;
       }
       if (z_min >= config_.near_mm) {
         sorted_from_cycle(h, 0, m, caps[0].data());

@@ -84,6 +84,23 @@ def test_batched_edge_samples_equal_per_state(projector, poses):
             np.testing.assert_array_equal(batched[key][i], one[key][0])
 
 
+def test_general_hull_switch_gives_the_same_projection(projector, poses):
+    # ProjectionConfig.general_hull: frustum outlines by sort + monotone chain
+    # instead of the direct cap merge; same outlines, samples and silhouette
+    # (tests/cpp/test_projection.cpp covers end-on and edge-on views).
+    cfg = ht.ProjectionConfig()
+    assert cfg.general_hull is False
+    cfg.general_hull = True
+    general = ht.Projector(projector.model, CAM, cfg)
+    a, b = projector.edge_samples(poses), general.edge_samples(poses)
+    for key in ("points_px", "normals", "visible", "depth_mm"):
+        np.testing.assert_array_equal(a[key], b[key])
+    for x in poses[:10]:
+        for p, q in zip(projector.outlines(x), general.outlines(x)):
+            np.testing.assert_array_equal(p, q)
+        np.testing.assert_array_equal(projector.silhouette(x), general.silhouette(x))
+
+
 def test_finger_in_front_of_palm_hides_palm_samples():
     # Palm towards the camera (hand frame +z = palmar points at the camera),
     # fingers up, index finger flexed 90 degrees at the MCP and PIP: it lies

@@ -27,6 +27,11 @@ struct ProjectionConfig {
   int circle_points = 16;               // points per cap circle (4..64)
   double near_mm = 10.0;                // solids with any point closer than this are dropped
   double occlusion_tolerance_mm = 0.5;  // a solid must be this much nearer to hide a sample
+  // Frustum outlines by the general convex hull of the 2m cap points (sort +
+  // monotone chain) instead of the direct merge of the two convex cap
+  // polygons. Same outlines (tests compare the two), only slower: for tests
+  // and benchmarks. The palm slab always uses the general hull.
+  bool general_hull = false;
   void validate() const;
 };
 

@@ -1,0 +1,76 @@
+"""Small driver for profiling full likelihood evaluations under callgrind.
+
+The scene and states of bench/likelihood.py (320x240 by default, K = 200),
+evaluated on one thread. Rendering the scene is slow under valgrind, so it is
+rendered once natively and cached (--cache); the run under valgrind loads it.
+
+    python bench/likelihood_callgrind.py --cache /tmp/scene.npz          # render, cache
+    valgrind --tool=callgrind --toggle-collect='*HandEvaluator::evaluate*' \\
+        --callgrind-out-file=/tmp/cg.out \\
+        .venv/bin/python bench/likelihood_callgrind.py --cache /tmp/scene.npz
+    callgrind_annotate /tmp/cg.out | head -40     # total Ir / --states = instr/eval
+
+--general-hull evaluates with ProjectionConfig.general_hull (the sort +
+monotone-chain outline for frustums) for a before/after in the same tree.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import handtrack as ht
+import numpy as np
+from handtrack import _core
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import likelihood as bench  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "--cache", required=True, help="npz with the rendered scene (made if absent)"
+    )
+    parser.add_argument("--states", type=int, default=2000)
+    parser.add_argument("--size", default="320x240")
+    parser.add_argument("--K", type=int, default=200)
+    parser.add_argument("--general-hull", action="store_true")
+    args = parser.parse_args()
+    size = tuple(int(v) for v in args.size.split("x"))
+    if not os.path.exists(args.cache):
+        np.savez(args.cache, **render_scene(size, args.K))
+        print(f"cached the scene in {args.cache}")
+        return
+    data = np.load(args.cache)
+    img, mask, x = data["image"], data["mask"], data["x"]
+    model = ht.HandModel(ht.HandShape(bench.synth.HAND_LENGTH_MM))
+    pc = ht.ProjectionConfig()
+    pc.num_samples = args.K
+    pc.general_hull = args.general_hull
+    proj = ht.Projector(model, bench.synth.make_camera(size), pc)
+    skin = ht.SkinModel()
+    skin.learn(img, mask)
+    obs = ht.Observation.from_frame(img, skin=skin)
+    states = bench.perturbed(x, args.states, np.random.default_rng(1))
+    ev = _core.HandEvaluator(proj, ht.LikelihoodConfig())
+    ll = ev.log_likelihood(obs, states, num_threads=1)
+    print(f"{len(states)} evaluations, mean log-likelihood {ll.mean():.6f}")
+
+
+def render_scene(size, K, seed=0, frame=40):
+    """bench/likelihood.py's make_scene, keeping the image and the true mask."""
+    model = ht.HandModel(ht.HandShape(bench.synth.HAND_LENGTH_MM))
+    rng = np.random.default_rng(seed)
+    states = bench.synth.sequence_states("paper", 150, rng, bench.synth.FingerSource(), model)
+    x = states[frame]
+    pc = ht.ProjectionConfig()
+    pc.num_samples = K
+    proj = ht.Projector(model, bench.synth.make_camera(size), pc)
+    img, r = bench.render.render_frame(proj, x, bench.render.make_background(*size, rng), rng)
+    return {"image": img, "mask": r.mask.astype(np.uint8), "x": x}
+
+
+if __name__ == "__main__":
+    main()
