@@ -1,6 +1,7 @@
 // Python view of handtrack::FeasibleSpace. Type conversion, shape checks and
 // GIL release only.
 #include <cmath>
+#include <stdexcept>
 
 #include "common.hpp"
 #include "handtrack/feasible_space.hpp"
@@ -8,6 +9,10 @@
 namespace handtrack::bindings {
 
 namespace {
+
+// Samples and queries beyond this make squared distances overflow to inf, and
+// FLANN then returns no neighbour at all (the result slots stay unset).
+constexpr double kMaxCoordinate = 1e100;
 
 FeasibleIndexParams make_params(const std::string& index, int trees, int checks,
                                 int leaf_max_size) {
@@ -31,6 +36,7 @@ py::tuple query(const FeasibleSpace& fs, const py::handle& theta, int k, int num
   const bool single = py::array::ensure(theta) && py::array::ensure(theta).ndim() == 1;
   auto q = as_rows(theta, fs.dim(), "theta");
   require_finite(q, "theta");
+  require_bounded(q, "theta", kMaxCoordinate);
   if (k < 1 || k > fs.size())
     throw py::value_error("k: expected 1 <= k <= " + std::to_string(fs.size()) + ", got " +
                           std::to_string(k));
@@ -47,6 +53,9 @@ py::tuple query(const FeasibleSpace& fs, const py::handle& theta, int k, int num
   auto od = out_d.mutable_unchecked<2>();
   for (py::ssize_t i = 0; i < m; ++i)
     for (int j = 0; j < k; ++j) {
+      if (idx(i, j) < 0 || idx(i, j) >= fs.size())
+        throw std::runtime_error("FeasibleSpace: the index returned no neighbour for query row " +
+                                 std::to_string(i));
       oi(i, j) = idx(i, j);
       od(i, j) = std::sqrt(d2(i, j));
     }
@@ -80,6 +89,7 @@ Immutable; queries are thread-safe and release the GIL.)doc")
                                      shape_str(raw));
              auto a = as_rows(raw, raw.shape(1), "samples");
              require_finite(a, "samples");
+             require_bounded(a, "samples", kMaxCoordinate);
              py::gil_scoped_release release;
              return FeasibleSpace(rows_view(a), p);
            }),

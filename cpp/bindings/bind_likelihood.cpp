@@ -3,6 +3,7 @@
 // from C++). Conversion and GIL handling only.
 #include <algorithm>
 #include <ctime>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -66,8 +67,15 @@ Silhouette silhouette_from(const Observation& obs, const py::array& obj) {
   if (rows.ndim() != 2 || rows.shape(1) != 3)
     throw py::value_error("mask_or_spans: expected spans of shape (N, 3), got " + shape_str(obj));
   Silhouette spans(size_t(rows.shape(0)));
-  for (py::ssize_t i = 0; i < rows.shape(0); ++i)
+  for (py::ssize_t i = 0; i < rows.shape(0); ++i) {
+    // Range-check before narrowing: int(2**32 + 5) would silently become 5.
+    for (int j = 0; j < 3; ++j)
+      if (rows.at(i, j) < std::numeric_limits<int>::min() ||
+          rows.at(i, j) > std::numeric_limits<int>::max())
+        throw py::value_error("mask_or_spans: span " + std::to_string(i) + " has value " +
+                              std::to_string(rows.at(i, j)) + " outside the int range");
     spans[i] = {int(rows.at(i, 0)), int(rows.at(i, 1)), int(rows.at(i, 2))};
+  }
   validate_silhouette(spans.data(), int(spans.size()), obs.width, obs.height);
   return spans;
 }

@@ -47,12 +47,17 @@ NelderMeadOptions make_options(const py::object& feasible, int finger_offset, do
   return o;
 }
 
-std::vector<RowMatrixXd> simplices_from(const py::handle& obj) {
+// With a feasible space the vertices are snapped to their nearest sample:
+// keep squared distances finite (see bind_feasible_space.cpp).
+constexpr double kMaxFeasibleCoordinate = 1e100;
+
+std::vector<RowMatrixXd> simplices_from(const py::handle& obj, const py::object& feasible) {
   auto a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(obj);
   if (!a || a.ndim() != 3 || a.shape(0) < 1 || a.shape(2) < 1 || a.shape(1) != a.shape(2) + 1)
     throw py::value_error("initial_simplices: expected shape (M, n+1, n) with M, n >= 1, got " +
                           (a ? shape_str(a) : std::string("a non-array")));
   require_finite(a, "initial_simplices");
+  if (!feasible.is_none()) require_bounded(a, "initial_simplices", kMaxFeasibleCoordinate);
   const py::ssize_t m = a.shape(0), rows = a.shape(1), n = a.shape(2);
   std::vector<RowMatrixXd> out(static_cast<size_t>(m));
   for (py::ssize_t i = 0; i < m; ++i)
@@ -103,6 +108,7 @@ void bind_nelder_mead(py::module_& m) {
                                 (raw ? shape_str(raw) : std::string("a non-array")));
         auto s = as_rows(raw, raw.shape(1), "initial_simplex");
         require_finite(s, "initial_simplex");
+        if (!feasible.is_none()) require_bounded(s, "initial_simplex", kMaxFeasibleCoordinate);
         PyObjective f(fun, int(s.shape(1)));
         const auto o = make_options(feasible, finger_offset, eps, max_iter, rho, chi, psi, sigma,
                                     reseed_degenerate);
@@ -117,7 +123,7 @@ void bind_nelder_mead(py::module_& m) {
       [](const std::string& objective, const py::handle& initial_simplices,
          const py::object& feasible, int finger_offset, double eps, int max_iter, double rho,
          double chi, double psi, double sigma, bool reseed_degenerate, int num_threads) {
-        const auto s = simplices_from(initial_simplices);
+        const auto s = simplices_from(initial_simplices, feasible);
         const auto factory = test_factory(objective, int(s[0].cols()));
         const auto o = make_options(feasible, finger_offset, eps, max_iter, rho, chi, psi, sigma,
                                     reseed_degenerate);
@@ -137,7 +143,7 @@ void bind_nelder_mead(py::module_& m) {
         if (feasible.is_none())
           throw py::value_error(
               "feasible: expected a FeasibleSpace for the discrete stage, got None");
-        const auto s = simplices_from(initial_simplices);
+        const auto s = simplices_from(initial_simplices, feasible);
         const auto factory = test_factory(objective, int(s[0].cols()));
         const auto d = make_options(feasible, finger_offset, eps_discrete, max_iter_discrete, rho,
                                     chi, psi, sigma, reseed_degenerate);

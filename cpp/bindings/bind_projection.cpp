@@ -1,4 +1,6 @@
 // Bindings: Camera, ProjectionConfig, Projector.
+#include <cstdlib>
+
 #include "common.hpp"
 #include "handtrack/projection.hpp"
 
@@ -127,8 +129,11 @@ void bind_projection(py::module_& m) {
             int x0 = 0, y0 = 0, w = p.camera().width, h = p.camera().height;
             if (!roi.is_none()) {
               auto r = roi.cast<std::vector<int>>();
-              if (r.size() != 4 || r[2] <= 0 || r[3] <= 0)
-                throw py::value_error("roi: expected (x, y, width, height) with positive size");
+              if (r.size() != 4 || r[2] <= 0 || r[3] <= 0 || r[2] > 16384 || r[3] > 16384 ||
+                  std::abs(r[0]) > (1 << 24) || std::abs(r[1]) > (1 << 24))
+                throw py::value_error(
+                    "roi: expected (x, y, width, height) with size 1..16384 px and |x|, |y| <= "
+                    "2^24");
               x0 = r[0];
               y0 = r[1];
               w = r[2];

@@ -7,6 +7,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
 #include <opencv2/core.hpp>
 #include <sstream>
 #include <string>
@@ -60,6 +61,21 @@ inline void require_finite(const py::array_t<double, py::array::c_style>& a, con
       throw py::value_error(std::string(name) +
                             ": expected finite values, got NaN or inf at flat index " +
                             std::to_string(i));
+}
+
+// Raises ValueError if any |entry| exceeds `limit` (or is NaN). For inputs whose
+// squared distances must stay finite (FLANN leaves a k-NN result unset, i.e.
+// uninitialised, when every distance overflows to inf).
+inline void require_bounded(const py::array_t<double, py::array::c_style>& a, const char* name,
+                            double limit) {
+  const double* p = a.data();
+  for (py::ssize_t i = 0; i < a.size(); ++i)
+    if (!(std::abs(p[i]) <= limit)) {
+      std::ostringstream s;
+      s << name << ": expected finite values with |value| <= " << limit << ", got " << p[i]
+        << " at flat index " << i;
+      throw py::value_error(s.str());
+    }
 }
 
 // cv::Mat header over a C-contiguous uint8 image (H, W) or (H, W, C); no copy.
