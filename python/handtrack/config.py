@@ -80,8 +80,11 @@ class TrackerConfig:
         check(self.method in ("mcnm", "condensation"), "method", "'mcnm' or 'condensation'")
         check(self.estimate in ("best", "mean"), "estimate", "'best' or 'mean'")
         check(self.foreground in ("skin", "mog2"), "foreground", "'skin' or 'mog2'")
-        check(self.hidden_samples in ("mean", "constant", "drop"), "hidden_samples",
-              "'mean', 'constant' or 'drop'")
+        check(
+            self.hidden_samples in ("mean", "constant", "drop"),
+            "hidden_samples",
+            "'mean', 'constant' or 'drop'",
+        )
         for name in ("prior_rot_deg", "prior_trans_mm", "prior_finger_deg"):
             v = getattr(self, name)
             check(
@@ -128,21 +131,47 @@ class TrackerConfig:
                 name,
                 "a positive number",
             )
-        check(0 <= self.velocity_damping <= 1, "velocity_damping", "in [0, 1]")
+
+        def number(v):
+            return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+        for name in (
+            "adaptive_coefficients",
+            "predict_velocity",
+            "use_feasible_space",
+            "two_stage",
+        ):
+            check(isinstance(getattr(self, name), bool), name, "true or false")
+        check(
+            self.glove_data is None or isinstance(self.glove_data, str),
+            "glove_data",
+            "a folder path (string) or null",
+        )
+        check(
+            number(self.velocity_damping) and 0 <= self.velocity_damping <= 1,
+            "velocity_damping",
+            "in [0, 1]",
+        )
         check(
             isinstance(self.foreground_roi_margin_px, (int, float))
             and 0 <= self.foreground_roi_margin_px <= 10000,
             "foreground_roi_margin_px",
             "a number of pixels in [0, 10000]",
         )
-        check(0 <= self.lost_quality <= 1, "lost_quality", "in [0, 1]")
+        check(
+            number(self.lost_quality) and 0 <= self.lost_quality <= 1, "lost_quality", "in [0, 1]"
+        )
         check(
             isinstance(self.num_samples, int) and 64 <= self.num_samples <= 5000,
             "num_samples",
             "an integer in [64, 5000]",
         )
         check(
-            isinstance(self.threads, int) and self.threads >= 0, "threads", "a non-negative integer"
+            isinstance(self.threads, int)
+            and not isinstance(self.threads, bool)
+            and 0 <= self.threads <= 1024,
+            "threads",
+            "an integer in [0, 1024] (0: all cores)",
         )
         check(
             isinstance(self.likelihood, dict), "likelihood", "an object of LikelihoodConfig fields"

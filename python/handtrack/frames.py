@@ -18,12 +18,37 @@ frames before the damage and then ends; :attr:`FrameSource.truncated` tells.
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+# FFmpeg writes its own diagnostics ("moov atom not found", "Invalid data found
+# when processing input") straight to stderr, around our one-line error. It
+# reads this variable when OpenCV first opens a file with it; a user's own
+# setting wins.
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET
+
+
+@contextmanager
+def _quiet_opencv():
+    """OpenCV's own warnings ("backend is generally available but can't be used
+    to capture by name") off while we probe a file: our error says what failed."""
+    log = getattr(getattr(cv2, "utils", None), "logging", None)
+    if log is None:
+        yield
+        return
+    prev = log.getLogLevel()
+    log.setLogLevel(log.LOG_LEVEL_ERROR)
+    try:
+        yield
+    finally:
+        log.setLogLevel(prev)
+
 
 IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 DEFAULT_FOLDER_FPS = 30.0
@@ -150,7 +175,8 @@ class FrameSource:
 
     def _open_video(self):
         for api in (cv2.CAP_FFMPEG, cv2.CAP_ANY):
-            cap = cv2.VideoCapture(str(self.path), api)
+            with _quiet_opencv():
+                cap = cv2.VideoCapture(str(self.path), api)
             if cap.isOpened():
                 return cap
             cap.release()
@@ -172,7 +198,8 @@ class FrameSource:
             data = np.fromfile(str(path), dtype=np.uint8)
         except OSError as e:
             raise ValueError(f"input: cannot read frame {path}: {e}") from None
-        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+        with _quiet_opencv():  # "PNG input buffer is incomplete": our error names the file
+            img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
         if img is None:
             raise ValueError(f"input: cannot decode frame {path} (corrupt or not an image)")
         return self._convert(img, path.name)

@@ -140,6 +140,16 @@ def _require_rows(a: np.ndarray, path: Path, what: str) -> np.ndarray:
     return a
 
 
+def _read_text(path: Path) -> str:
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            return fh.read()
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not a UTF-8 text file ({e})") from None
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read ({e})") from None
+
+
 def _iter_files(path_or_dir, pattern: str) -> list[Path]:
     p = Path(path_or_dir)
     if p.is_dir():
@@ -152,22 +162,39 @@ def _iter_files(path_or_dir, pattern: str) -> list[Path]:
     return [p]
 
 
+def _float_array(value, path: Path, what: str) -> np.ndarray:
+    """value as a float array; ValueError naming the file if it is not numeric."""
+    if isinstance(value, np.ndarray) and value.dtype.kind not in "biuf":
+        if value.dtype != object:
+            raise ValueError(f"{path}: {what} must be real numbers, got dtype {value.dtype}")
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise ValueError(f"{path}: {what} must be real numbers ({e})") from None
+
+
 def _mat_rows(path: Path) -> np.ndarray:
     """All n x 23 rows of a West & Hogan .mat: a cell array of (n, 23) arrays or
     an (n, 23, subjects) array."""
     from scipy.io import loadmat
 
-    mat = loadmat(str(path))
+    try:
+        mat = loadmat(str(path))
+    except Exception as e:  # scipy's parser fails on damaged files in many ways
+        raise ValueError(f"{path}: not a readable MATLAB file ({type(e).__name__}: {e})") from None
     keys = [k for k in mat if not k.startswith("__")]
     if len(keys) != 1:
         raise ValueError(f"{path}: expected one variable, found {keys}")
     v = mat[keys[0]]
+    if not isinstance(v, np.ndarray):
+        raise ValueError(f"{path}: {keys[0]} is not an array")
     if v.dtype == object:
-        parts = [np.asarray(c, dtype=float) for c in v.ravel() if np.size(c)]
+        parts = [_float_array(c, path, keys[0]) for c in v.ravel() if np.size(c)]
     elif v.ndim == 3:
+        v = _float_array(v, path, keys[0])
         parts = [v[:, :, s] for s in range(v.shape[2])]
     else:
-        parts = [np.asarray(v, dtype=float)]
+        parts = [_float_array(v, path, keys[0])]
     for a in parts:
         if a.ndim != 2 or a.shape[1] != 23:
             raise ValueError(
@@ -218,7 +245,7 @@ def load_libras(path_or_dir, *, return_labels: bool = False):
     (N, 20) (and the (N,) labels if ``return_labels``)."""
     parts, labels = [], []
     for f in _iter_files(path_or_dir, "*.csv"):
-        text = f.read_text().replace("\r\n", "\n").replace("\r", "\n")
+        text = _read_text(f).replace("\r\n", "\n").replace("\r", "\n")
         rows = [r for r in csv.reader(io.StringIO(text)) if r]
         if len(rows) < 2:
             raise ValueError(f"{f}: no data rows (expected a header S01..S22,OUTPUT and rows)")
@@ -230,7 +257,10 @@ def load_libras(path_or_dir, *, return_labels: bool = False):
         bad = [i for i, r in enumerate(body) if len(r) != 23]
         if bad:
             raise ValueError(f"{f}: row {bad[0] + 2} has {len(body[bad[0]])} columns, expected 23")
-        parts.append(np.array([[float(x) for x in r[:22]] for r in body]))
+        try:
+            parts.append(np.array([[float(x) for x in r[:22]] for r in body]))
+        except ValueError as e:
+            raise ValueError(f"{f}: non-numeric sensor value ({e})") from None
         labels += [r[22].strip() for r in body]
     theta = from_cyberglove(np.vstack(parts), source=str(path_or_dir))
     return (theta, np.array(labels)) if return_labels else theta
@@ -264,12 +294,16 @@ def load_angles(path) -> np.ndarray:
     if not p.exists():
         raise ValueError(f"{p}: no such file")
     if p.suffix == ".npy":
-        a = np.load(p, allow_pickle=False)
+        try:
+            a = np.load(p, allow_pickle=False)
+        except Exception as e:  # numpy's reader: ValueError, EOFError, OSError, ...
+            raise ValueError(f"{p}: not a readable .npy file ({type(e).__name__}: {e})") from None
+        if not isinstance(a, np.ndarray):
+            raise ValueError(f"{p}: expected a .npy array, got {type(a).__name__}")
         if a.ndim != 2 or a.shape[1] != N_FINGER or a.shape[0] == 0:
             raise ValueError(f"{p}: expected a non-empty (N, {N_FINGER}) array, got {a.shape}")
-        return np.asarray(a, dtype=float)
-    with open(p, newline="") as fh:
-        rows = [r for r in csv.reader(fh) if r]
+        return _float_array(a, p, "angles")
+    rows = [r for r in csv.reader(io.StringIO(_read_text(p), newline="")) if r]
     if not rows:
         raise ValueError(f"{p}: empty file (expected a header naming the {N_FINGER} DOFs)")
     header = [h.strip() for h in rows[0]]

@@ -55,7 +55,7 @@ def read_init(path) -> dict:
     if d.get("handedness", "right") != "right":
         raise ValueError(f"{src}: only right hands are supported, got {d.get('handedness')!r}")
     names = d.get("keypoint_names", KEYPOINT_NAMES)
-    if list(names) != KEYPOINT_NAMES:
+    if not isinstance(names, list) or names != KEYPOINT_NAMES:
         raise ValueError(f"{src}: keypoint_names must be the 21 MediaPipe names in order")
     out = {}
     if "keypoints_3d_mm" in d:

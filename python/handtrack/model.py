@@ -57,17 +57,27 @@ class Camera(_core.Camera):
         values = {}
         for k in ("width", "height"):
             v = d[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v):
-                raise ValueError(f"{source}: {k} must be a whole number of pixels, got {v!r}")
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not 1 <= v <= 16384  # also NaN, inf and huge ints
+                or v != int(v)
+            ):
+                raise ValueError(
+                    f"{source}: {k} must be a whole number of pixels in 1..16384, got {v!r}"
+                )
             values[k] = int(v)
         for k in ("fx", "fy", "cx", "cy"):
             v = d[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or abs(v) > 1e300:
                 raise ValueError(f"{source}: {k} must be a number, got {v!r}")
             values[k] = float(v)
         dist = d.get("dist")
         if dist is not None:
-            dist = np.asarray(dist, dtype=float).ravel()
+            try:
+                dist = np.asarray(dist, dtype=float).ravel()
+            except (TypeError, ValueError, OverflowError):
+                dist = np.zeros(0)
             if dist.size not in (4, 5, 8) or not np.all(np.isfinite(dist)):
                 raise ValueError(f"{source}: dist must be 4, 5 or 8 finite coefficients")
             if np.any(dist != 0):

@@ -123,7 +123,8 @@ def track(
             "init_fit_error_mm": round(fit.mean_error_mm, 4) if "keypoints_3d_mm" in init else None,
             "config": config.to_dict(),
         }
-        writer = ResultWriter(out_path, KEYPOINT_NAMES, meta)
+        # In the stack: a side output that fails to open still closes result.json.
+        writer = stack.enter_context(ResultWriter(out_path, KEYPOINT_NAMES, meta))
         csv = (
             stack.enter_context(_closing(AnglesCsvWriter(csv_path, source.fps)))
             if csv_path
