@@ -24,7 +24,11 @@ class TrackerConfig:
     global_step_rot_deg: float = 4.0  # initial simplex size over g
     global_step_trans_mm: float = 6.0
     global_step_depth_mm: float = 12.0
-    finger_neighbours: int = 48  # k nearest samples of Psi for the local manifold
+    # Initial finger simplex (the importance function): "samples" = 20 samples of Psi drawn
+    # from the particle's finger_neighbours nearest (wide exploration along the manifold);
+    # "principal" = steps along the local principal directions of those neighbours.
+    finger_simplex: str = "samples"
+    finger_neighbours: int = 3000  # k nearest samples of Psi around the particle's theta
     finger_step_scale: float = 1.0  # initial finger simplex, in local standard deviations
     finger_min_step_deg: float = 2.0
     eps_discrete: float = 1e-3  # Eq. 3 for NM^d (rad^2 summed over vertices)
@@ -79,6 +83,11 @@ class TrackerConfig:
 
         check(self.method in ("mcnm", "condensation"), "method", "'mcnm' or 'condensation'")
         check(self.estimate in ("best", "mean"), "estimate", "'best' or 'mean'")
+        check(
+            self.finger_simplex in ("samples", "principal"),
+            "finger_simplex",
+            "'samples' or 'principal'",
+        )
         check(self.foreground in ("skin", "mog2"), "foreground", "'skin' or 'mog2'")
         check(
             self.hidden_samples in ("mean", "constant", "drop"),
@@ -108,7 +117,7 @@ class TrackerConfig:
                 name,
                 "a positive integer",
             )
-        check(self.finger_neighbours >= 2, "finger_neighbours", "at least 2")
+        check(self.finger_neighbours >= 20, "finger_neighbours", "at least 20")
         for name in (
             "alternation_tol_mm",
             "global_step_rot_deg",

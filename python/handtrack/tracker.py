@@ -191,9 +191,11 @@ class Tracker:
             nfev = self._condensation(obs)
         est = self._estimate()
         parts = self.evaluator.parts(obs, est)
-        ll = float(_core.tracking_log_likelihood(
-            self.evaluator, obs, est, self.config.hidden_samples, self._hidden_log
-        )[0])
+        ll = float(
+            _core.tracking_log_likelihood(
+                self.evaluator, obs, est, self.config.hidden_samples, self._hidden_log
+            )[0]
+        )
         denom = obs.foreground_count + parts.model_area_px
         quality = 1.0 - parts.xor_px / denom if denom > 0 else 0.0
         self.history.append(est.copy())
@@ -245,27 +247,35 @@ class Tracker:
         return simplices
 
     def _finger_simplices(self, starts: np.ndarray) -> np.ndarray:
-        """(M, 26) -> (M, 21, 20): vertices along the local principal directions of Psi
-        around each particle's theta (the importance function of Wu et al. [13])."""
+        """(M, 26) -> (M, 21, 20): the importance function of the finger search. Vertex 0
+        is the particle's theta; the other 20 are either samples of Psi drawn from its
+        ``finger_neighbours`` nearest ("samples"), or steps along the local principal
+        directions of that neighbourhood ("principal", Wu et al. [13])."""
         c = self.config
         m = len(starts)
         theta = starts[:, 6:]
-        min_std = np.radians(c.finger_min_step_deg)
         simplices = np.repeat(theta[:, None, :], 21, axis=1)
         psi = self.feasible if c.use_feasible_space else None
-        if psi is not None:
-            idx, _ = psi.knn(theta, c.finger_neighbours)
-            samples = np.asarray(psi.samples)
-        for i in range(m):
-            if psi is not None:
+        if psi is None:  # the "without Psi" ablation: axis steps of 8 degrees
+            signs = self.rng.choice([-1.0, 1.0], size=(m, 20))
+            simplices[:, 1:, :] += (signs * np.radians(8.0))[:, :, None] * np.eye(20)
+            return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
+        k = min(c.finger_neighbours, psi.size)
+        idx, _ = psi.knn(theta, k)
+        samples = np.asarray(psi.samples)
+        if c.finger_simplex == "samples":
+            # 20 distinct neighbours per particle, uniformly (a random permutation's head).
+            pick = np.argsort(self.rng.random((m, k)), axis=1)[:, :20]
+            simplices[:, 1:, :] = samples[np.take_along_axis(idx, pick, axis=1)]
+        else:
+            min_std = np.radians(c.finger_min_step_deg)
+            for i in range(m):
                 vt, std = _local_directions(samples[idx[i]], min_std)
-            else:
-                vt, std = np.eye(20), np.full(20, np.radians(8.0))
-            signs = self.rng.choice([-1.0, 1.0], size=20)
-            simplices[i, 1:, :] += (signs * std * c.finger_step_scale)[:, None] * vt
+                signs = self.rng.choice([-1.0, 1.0], size=20)
+                simplices[i, 1:, :] += (signs * std * c.finger_step_scale)[:, None] * vt
         return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
 
-    def _run(self, obs, starts, simplices, free, two_stage):
+    def _run(self, obs, starts, simplices, free, two_stage, eps, max_iter):
         c = self.config
         return _core.run_stage(
             self.evaluator,
@@ -276,9 +286,9 @@ class Tracker:
             two_stage=two_stage,
             feasible=self.feasible if two_stage else None,
             eps_discrete=c.eps_discrete,
-            eps_continuous=c.eps_continuous if free == FINGERS else c.eps_global,
+            eps_continuous=eps,
             max_iter_discrete=c.max_iter_discrete,
-            max_iter_continuous=c.max_iter_continuous if free == FINGERS else c.max_iter_global,
+            max_iter_continuous=max_iter,
             adaptive=c.adaptive_coefficients,
             num_threads=c.threads,
             hidden=c.hidden_samples,
@@ -294,7 +304,15 @@ class Tracker:
         for _ in range(c.max_alternations):
             # Global motion: continuous stochastic NM over g, theta fixed.
             starts = particles[self._draw(c.global_simplices, log_w)]
-            g = self._run(obs, starts, self._global_simplices(starts), GLOBAL, False)
+            g = self._run(
+                obs,
+                starts,
+                self._global_simplices(starts),
+                GLOBAL,
+                False,
+                c.eps_global,
+                c.max_iter_global,
+            )
             nfev += int(g["nfev"].sum())
             g_logw = np.where(g["converged"], g["log_likelihood"], -np.inf)
             if not np.isfinite(g_logw).any():
@@ -303,7 +321,15 @@ class Tracker:
             starts = particles[self._draw(c.finger_simplices, log_w)].copy()
             starts[:, :6] = g["state"][self._draw(c.finger_simplices, g_logw), :6]
             two_stage = c.two_stage and c.use_feasible_space
-            f = self._run(obs, starts, self._finger_simplices(starts), FINGERS, two_stage)
+            f = self._run(
+                obs,
+                starts,
+                self._finger_simplices(starts),
+                FINGERS,
+                two_stage,
+                c.eps_continuous,
+                c.max_iter_continuous,
+            )
             nfev += int(f["nfev"].sum())
             # Sec. 4: new particle = Eq. 4 centroid; weight p(z|x) if converged, else 0.
             particles = f["state"]

@@ -125,6 +125,38 @@ def test_fit_from_2d_keypoints_and_hand_length():
         fit_to_keypoints_2d(np.zeros((20, 2)), cam)
 
 
+@pytest.mark.parametrize("mode", ["samples", "principal"])
+def test_finger_simplices_come_from_the_feasible_neighbourhood(feasible, mode):
+    """The importance function: with "samples" every non-start vertex is a distinct
+    sample of Psi among the k nearest of the particle's theta (checked with scipy's exact
+    kd-tree); with "principal" the vertices span the full 20-D space around theta."""
+    from handtrack.tracker import Tracker
+    from scipy.spatial import cKDTree
+
+    model = ht.HandModel()
+    cam = ht.Camera(320, 240, 300, 300, 160, 120)
+    k = 200
+    config = TrackerConfig(finger_simplex=mode, finger_neighbours=k)
+    tracker = Tracker(model, cam, config, feasible, seed=1)
+    samples = np.asarray(feasible.samples)
+    starts = np.zeros((4, 26))
+    starts[:, 6:] = samples[[10, 200, 3000, 9000]] + np.radians(1.0)
+    simplices = tracker._finger_simplices(starts)
+    assert simplices.shape == (4, 21, 20)
+    np.testing.assert_array_equal(
+        simplices[:, 0], np.clip(starts[:, 6:], ht.DOF_LOWER[6:], ht.DOF_UPPER[6:])
+    )
+    tree = cKDTree(samples)
+    for i in range(4):
+        edges = simplices[i, 1:] - simplices[i, 0]
+        assert np.linalg.matrix_rank(edges, tol=1e-9) == 20  # a non-degenerate simplex
+        if mode == "samples":
+            _, nearest = tree.query(starts[i, 6:], k=k)
+            d, row = tree.query(simplices[i, 1:])
+            assert np.all(d < 1e-12)  # every vertex is a sample of Psi ...
+            assert set(row) <= set(nearest) and len(set(row)) == 20  # ... distinct, nearby
+
+
 def test_mcnm_tracks_a_rendered_sequence(sequence, tmp_path, feasible):
     out = run_track(sequence, tmp_path, feasible)
     doc = read_result(out)
