@@ -20,7 +20,17 @@ namespace {
 using Distance = flann::L2<double>;  // squared Euclidean distances
 using Index = flann::NNIndex<Distance>;
 
-constexpr char kMagic[8] = {'H', 'T', 'F', 'S', 'P', 'C', '0', '1'};
+// Version 2 ends with a trailer (length and FNV-1a hash of everything between
+// the signature and the trailer): FLANN's loader is not safe on damaged input
+// (it throws from a destructor, i.e. std::terminate), so it only ever sees
+// bytes that hash to what save() wrote.
+constexpr char kMagic[8] = {'H', 'T', 'F', 'S', 'P', 'C', '0', '2'};
+
+std::uint64_t fnv1a(const unsigned char* p, size_t n) {
+  std::uint64_t h = 14695981039346656037ull;
+  for (size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  return h;
+}
 
 flann::IndexParams to_flann(const FeasibleIndexParams& p) {
   if (p.type == FeasibleIndexParams::Type::kKdTreeSingleExact)
@@ -216,6 +226,19 @@ void FeasibleSpace::save(const std::string& path) const {
     throw std::runtime_error("save: cannot write " + path);
   // FLANN's serialisation of the trees (the dataset itself is not repeated).
   m.index->saveIndex(f.get());
+  // Trailer: read the body back and hash it.
+  if (std::fflush(f.get()) != 0) throw std::runtime_error("save: cannot write " + path);
+  File r(std::fopen(path.c_str(), "rb"));
+  if (!r || std::fseek(r.get(), 0, SEEK_END) != 0)
+    throw std::runtime_error("save: cannot read back " + path);
+  const long end = std::ftell(r.get());
+  if (end < long(sizeof(kMagic)) || std::fseek(r.get(), long(sizeof(kMagic)), SEEK_SET) != 0)
+    throw std::runtime_error("save: cannot read back " + path);
+  std::vector<unsigned char> body(size_t(end) - sizeof(kMagic));
+  if (std::fread(body.data(), 1, body.size(), r.get()) != body.size())
+    throw std::runtime_error("save: cannot read back " + path);
+  write_pod(f.get(), std::uint64_t(body.size()), path);
+  write_pod(f.get(), fnv1a(body.data(), body.size()), path);
   if (std::fflush(f.get()) != 0) throw std::runtime_error("save: cannot write " + path);
 }
 
@@ -225,7 +248,28 @@ FeasibleSpace FeasibleSpace::load(const std::string& path) {
   char magic[sizeof(kMagic)];
   if (std::fread(magic, 1, sizeof(magic), f.get()) != sizeof(magic) ||
       std::memcmp(magic, kMagic, sizeof(kMagic)) != 0)
-    throw std::invalid_argument("load: " + path + " is not a FeasibleSpace file (bad signature)");
+    throw std::invalid_argument("load: " + path +
+                                " is not a FeasibleSpace file (bad signature or an older version)");
+  // Check the trailer before parsing anything else.
+  constexpr long kTrailer = 2 * sizeof(std::uint64_t);
+  if (std::fseek(f.get(), 0, SEEK_END) != 0)
+    throw std::invalid_argument("load: cannot read " + path);
+  const long end = std::ftell(f.get());
+  if (end < long(sizeof(kMagic)) + kTrailer)
+    throw std::invalid_argument("load: " + path + " is truncated");
+  const size_t body_size = size_t(end - kTrailer) - sizeof(kMagic);
+  {
+    std::vector<unsigned char> body(body_size);
+    if (std::fseek(f.get(), long(sizeof(kMagic)), SEEK_SET) != 0 ||
+        std::fread(body.data(), 1, body.size(), f.get()) != body.size())
+      throw std::invalid_argument("load: cannot read " + path);
+    const auto stored_size = read_pod<std::uint64_t>(f.get(), path);
+    const auto stored_hash = read_pod<std::uint64_t>(f.get(), path);
+    if (stored_size != body_size || stored_hash != fnv1a(body.data(), body.size()))
+      throw std::invalid_argument("load: " + path + " is truncated or corrupt (checksum mismatch)");
+    if (std::fseek(f.get(), long(sizeof(kMagic)), SEEK_SET) != 0)
+      throw std::invalid_argument("load: cannot read " + path);
+  }
   const auto n = read_pod<std::int64_t>(f.get(), path);
   const auto d = read_pod<std::int32_t>(f.get(), path);
   FeasibleIndexParams p;
@@ -233,7 +277,8 @@ FeasibleSpace FeasibleSpace::load(const std::string& path) {
   p.trees = read_pod<std::int32_t>(f.get(), path);
   p.checks = read_pod<std::int32_t>(f.get(), path);
   p.leaf_max_size = read_pod<std::int32_t>(f.get(), path);
-  if (n < 1 || d < 1 || (type != 0 && type != 1))
+  if (n < 1 || d < 1 || (type != 0 && type != 1) ||
+      std::uint64_t(n) * std::uint64_t(d) > body_size / sizeof(double))
     throw std::invalid_argument("load: " + path + " has a corrupt header");
   p.type = FeasibleIndexParams::Type(type);
   check_params(p);

@@ -72,7 +72,9 @@ class FeasibleSpace {
                  Eigen::Ref<RowMatrixXd> dist2, int num_threads = 0) const;
 
   // Binary file: a small header, the samples, then FLANN's own index
-  // serialisation, so a randomized forest is reproduced exactly on load.
+  // serialisation, so a randomized forest is reproduced exactly on load; a
+  // trailer (length + FNV-1a hash) lets load() refuse damaged files with
+  // std::invalid_argument before FLANN's loader sees them.
   void save(const std::string& path) const;
   static FeasibleSpace load(const std::string& path);
 
