@@ -119,15 +119,19 @@ void convex_hull_sorted(const HullInput& h, const uint8_t* idx, int n, Outline& 
 // ccw[0..m), if they form a strictly convex polygon in either orientation;
 // false otherwise (an edge-on cap, or rounding breaking convexity).
 bool ccw_convex_cycle(const HullInput& h, int first, int m, uint8_t* ccw) {
+  // Every cyclic triple (a, b, c) of consecutive vertices, rolling indices
+  // (no integer division in the loop).
   int sign = 0;
-  for (int i = 0; i < m; ++i) {
-    const int a = first + i, b = first + (i + 1) % m, c = first + (i + 2) % m;
+  for (int a = first + m - 2, b = first + m - 1, c = first; c < first + m; a = b, b = c++) {
     const double t = h.cross(a, b, c);
     const int s = (t > 0) - (t < 0);
     if (s == 0 || (sign != 0 && s != sign)) return false;
     sign = s;
   }
-  for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + (sign > 0 ? i : (m - i) % m));
+  if (sign > 0)
+    for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + i);
+  else
+    for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + (i == 0 ? 0 : m - i));
   return true;
 }
 
@@ -326,8 +330,8 @@ struct RayTarget {
 bool inside(const Outline& o, double x, double y) {
   if (x <= o.x_min || x >= o.x_max || y <= o.y_min || y >= o.y_max) return false;
   const Eigen::Vector2d p(x, y);
-  for (int i = 0; i < o.size; ++i)
-    if (cross(o.px[i], o.px[(i + 1) % o.size], p) <= 0) return false;
+  for (int i = 0, j = o.size - 1; i < o.size; j = i++)
+    if (cross(o.px[j], o.px[i], p) <= 0) return false;
   return true;
 }
 
@@ -518,9 +522,9 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
       while (s > edge_start + edge_len && edge < o.size - 1) {
         edge_start += edge_len;
         ++edge;
-        edge_len = (o.px[(edge + 1) % o.size] - o.px[edge]).norm();
+        edge_len = (o.px[edge + 1 == o.size ? 0 : edge + 1] - o.px[edge]).norm();
       }
-      const int e1 = (edge + 1) % o.size;
+      const int e1 = edge + 1 == o.size ? 0 : edge + 1;
       const double t = edge_len > 0 ? std::clamp((s - edge_start) / edge_len, 0.0, 1.0) : 0.0;
       const Eigen::Vector2d p = (1 - t) * o.px[edge] + t * o.px[e1];
       const Eigen::Vector2d d = edge_len > 0 ? Eigen::Vector2d((o.px[e1] - o.px[edge]) / edge_len)
