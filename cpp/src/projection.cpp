@@ -70,24 +70,27 @@ void insertion_sort(const HullInput& h, uint8_t* idx, int n) {
 }
 
 // The outline's vertices idx[0..n) (counter-clockwise) with their depth,
-// cap tag, bounding box and perimeter.
+// cap tag, edge lengths, bounding box, perimeter and farthest depth.
 void write_outline(const HullInput& h, const uint8_t* idx, int n, Outline& out) {
   out.size = n;
   double x_min = std::numeric_limits<double>::infinity(), y_min = x_min;
-  double x_max = -x_min, y_max = -x_min, perimeter = 0;
+  double x_max = -x_min, y_max = -x_min, perimeter = 0, z_max = 0;
   for (int i = 0; i < n; ++i) {
     const int p = idx[i], q = idx[i + 1 == n ? 0 : i + 1];
     const double x = h.x[p], y = h.y[p];
     out.px[i] = Eigen::Vector2d(x, y);
     out.depth_mm[i] = h.depth[p];
     out.cap[i] = h.cap[p];
+    z_max = std::max(z_max, h.depth[p]);
     x_min = std::min(x_min, x);
     x_max = std::max(x_max, x);
     y_min = std::min(y_min, y);
     y_max = std::max(y_max, y);
     const double dx = h.x[q] - x, dy = h.y[q] - y;
-    perimeter += std::sqrt(dx * dx + dy * dy);
+    out.edge_px[i] = std::sqrt(dx * dx + dy * dy);
+    perimeter += out.edge_px[i];
   }
+  out.z_max_mm = z_max;
   out.x_min = x_min;
   out.x_max = x_max;
   out.y_min = y_min;
@@ -494,8 +497,7 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
     std::array<int, kNumSolids> candidates;
     int num_candidates = 0;
     if (o.size >= 3) {
-      double z_max = 0;
-      for (int i = 0; i < o.size; ++i) z_max = std::max(z_max, o.depth_mm[i]);
+      const double z_max = o.z_max_mm;
       for (int sj = 0; sj < kNumSolids; ++sj) {
         const Outline& q = out.outlines[sj];
         if (sj == si || q.size < 3 || q.x_min - 1 > o.x_max || q.x_max + 1 < o.x_min ||
@@ -516,21 +518,32 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
     const int child = (si != kPalmSolid && (si - 1) % kBonesPerDigit < 2) ? si + 1 : -1;
     const double step = o.perimeter_px / n;
     int edge = 0;
-    double edge_start = 0, edge_len = (o.px[1] - o.px[0]).norm();
+    // The current edge's end, unit direction and cap tag change only when
+    // the walk moves on to the next edge.
+    double edge_start = 0, edge_len = o.edge_px[0];
+    int e1 = 1;
+    Eigen::Vector2d d;
+    int8_t cap = 0;
+    auto enter_edge = [&] {
+      e1 = edge + 1 == o.size ? 0 : edge + 1;
+      d = edge_len > 0 ? Eigen::Vector2d((o.px[e1] - o.px[edge]) / edge_len)
+                       : Eigen::Vector2d(1, 0);
+      cap = o.cap[edge] == o.cap[e1] ? o.cap[edge] : int8_t(-1);
+    };
+    enter_edge();
     for (int j = 0; j < n; ++j, ++k) {
       const double s = (j + 0.5) * step;
-      while (s > edge_start + edge_len && edge < o.size - 1) {
-        edge_start += edge_len;
-        ++edge;
-        edge_len = (o.px[edge + 1 == o.size ? 0 : edge + 1] - o.px[edge]).norm();
+      if (s > edge_start + edge_len && edge < o.size - 1) {
+        do {
+          edge_start += edge_len;
+          ++edge;
+          edge_len = o.edge_px[edge];
+        } while (s > edge_start + edge_len && edge < o.size - 1);
+        enter_edge();
       }
-      const int e1 = edge + 1 == o.size ? 0 : edge + 1;
       const double t = edge_len > 0 ? std::clamp((s - edge_start) / edge_len, 0.0, 1.0) : 0.0;
       const Eigen::Vector2d p = (1 - t) * o.px[edge] + t * o.px[e1];
-      const Eigen::Vector2d d = edge_len > 0 ? Eigen::Vector2d((o.px[e1] - o.px[edge]) / edge_len)
-                                             : Eigen::Vector2d(1, 0);
       const double depth = (1 - t) * o.depth_mm[edge] + t * o.depth_mm[e1];
-      const int8_t cap = o.cap[edge] == o.cap[e1] ? o.cap[edge] : int8_t(-1);
 
       bool hidden = false;
       const Eigen::Vector3d ray((p.x() - camera_.cx) * inv_fx, (p.y() - camera_.cy) * inv_fy, 1.0);

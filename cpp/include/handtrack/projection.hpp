@@ -46,8 +46,10 @@ struct Outline {
   std::array<double, kMaxOutlineVertices> depth_mm;
   std::array<int8_t, kMaxOutlineVertices> cap;        // 0 proximal, 1 distal, -1 slab corner
   double x_min = 0, x_max = 0, y_min = 0, y_max = 0;  // bounding box (px)
+  std::array<double, kMaxOutlineVertices> edge_px;    // length of edge i -> i + 1 (px)
   double perimeter_px = 0;
   double z_min_mm = 0;  // nearest point of the solid: it can hide nothing nearer
+  double z_max_mm = 0;  // farthest outline vertex
 };
 
 // Everything projection produces for one state. Reused across calls: after
