@@ -651,24 +651,26 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       slot[1] = xe;
     }
   }
-  // Union of each row's intervals (insertion sort: at most kNumSolids).
+  // Union of each row's intervals: insertion sort by x_begin in place in the
+  // scratch rows (at most kNumSolids each), then merge.
   for (int r = 0; r < rows; ++r) {
     const int n = count[r];
     if (n == 0) continue;
-    std::array<std::pair<int, int>, kNumSolids> a;
-    const int* row = iv + 2 * size_t(r) * kNumSolids;
-    for (int i = 0; i < n; ++i) {
+    int* a = iv + 2 * size_t(r) * kNumSolids;
+    for (int i = 1; i < n; ++i) {
+      const int xb = a[2 * i], xe = a[2 * i + 1];
       int pos = i;
-      while (pos > 0 && a[pos - 1].first > row[2 * i]) {
-        a[pos] = a[pos - 1];
-        --pos;
+      for (; pos > 0 && a[2 * pos - 2] > xb; --pos) {
+        a[2 * pos] = a[2 * pos - 2];
+        a[2 * pos + 1] = a[2 * pos - 1];
       }
-      a[pos] = {row[2 * i], row[2 * i + 1]};
+      a[2 * pos] = xb;
+      a[2 * pos + 1] = xe;
     }
     for (int i = 0; i < n;) {
-      const int xb = a[i].first;
-      int xe = a[i].second;
-      for (++i; i < n && a[i].first <= xe; ++i) xe = std::max(xe, a[i].second);
+      const int xb = a[2 * i];
+      int xe = a[2 * i + 1];
+      for (++i; i < n && a[2 * i] <= xe; ++i) xe = std::max(xe, a[2 * i + 1]);
       out.silhouette.push_back(RowSpan{r + row0, xb, xe});
     }
   }
