@@ -122,15 +122,26 @@ void convex_hull_sorted(const HullInput& h, const uint8_t* idx, int n, Outline& 
 // ccw[0..m), if they form a strictly convex polygon in either orientation;
 // false otherwise (an edge-on cap, or rounding breaking convexity).
 bool ccw_convex_cycle(const HullInput& h, int first, int m, uint8_t* ccw) {
-  // Every cyclic triple (a, b, c) of consecutive vertices, rolling indices
-  // (no integer division in the loop).
-  int sign = 0;
-  for (int a = first + m - 2, b = first + m - 1, c = first; c < first + m; a = b, b = c++) {
-    const double t = h.cross(a, b, c);
-    const int s = (t > 0) - (t < 0);
-    if (s == 0 || (sign != 0 && s != sign)) return false;
-    sign = s;
+  // Every cyclic triple (a, b, c) of consecutive vertices: strictly convex
+  // iff all m crosses are > 0, or all < 0 (a zero or NaN cross fails). The
+  // m - 2 triples that do not wrap are contiguous in the SoA arrays, so the
+  // counting loop is branch-free and vectorises; the two that wrap follow.
+  const double* x = h.x.data() + first;
+  const double* y = h.y.data() + first;
+  int pos = 0, neg = 0;
+  for (int i = 0; i + 2 < m; ++i) {
+    const double t = (x[i + 1] - x[i]) * (y[i + 2] - y[i]) - (y[i + 1] - y[i]) * (x[i + 2] - x[i]);
+    pos += t > 0;
+    neg += t < 0;
   }
+  for (int i = m - 2; i < m; ++i) {
+    const double t = h.cross(first + i, first + (i + 1 == m ? 0 : i + 1),
+                             first + (i + 2 >= m ? i + 2 - m : i + 2));
+    pos += t > 0;
+    neg += t < 0;
+  }
+  if (pos != m && neg != m) return false;
+  const int sign = pos == m ? 1 : -1;
   if (sign > 0)
     for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + i);
   else
