@@ -569,7 +569,10 @@ def test_feasible_space_load_corrupt_files(junk, cut, data):
         )
         fs.save(good)
         blob = Path(good).read_bytes()
-        pos = data.draw(st.integers(0, max(len(blob) - 1, 0)))
+        # A randomized forest's size varies from build to build (FLANN seeds from
+        # std::random_device): draw a position independent of it, so hypothesis
+        # replays the same case.
+        pos = data.draw(st.integers(0, 2**20)) % max(len(blob), 1)
         variants = [junk, blob[:cut], blob[:pos] + junk + blob[pos + len(junk) :]]
         for v in variants:
             path = os.path.join(d, "bad.bin")
