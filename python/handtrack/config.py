@@ -67,7 +67,7 @@ class TrackerConfig:
     likelihood: dict = field(default_factory=dict)  # LikelihoodConfig fields
     cues: dict = field(default_factory=dict)  # CueConfig fields
     # --- track quality ---
-    lost_quality: float = 0.5  # quality (silhouette Dice, 0..1) below this: lost
+    lost_quality: float = 0.5  # quality (silhouette F2 score, 0..1) below this: lost
     threads: int = 0  # 0: all cores
     glove_data: str | None = (
         None  # folder of glove recordings (None: bundled search, else synthetic)

@@ -38,10 +38,23 @@ class FrameEstimate:
 
     state: np.ndarray  # (26,)
     log_likelihood: float
-    quality: float  # silhouette Dice of the estimate, 0..1
+    quality: float  # silhouette F2 score of the estimate, 0..1 (see track_quality)
     lost: bool
     nfev: int  # likelihood evaluations this frame
     parts: object  # LikelihoodParts of the estimate
+
+
+def track_quality(foreground_px: float, model_px: float, xor_px: float) -> float:
+    """Silhouette F2 score of an estimate, 0..1: recall (model pixels that are
+    foreground) weighted four times precision (foreground pixels the model explains).
+    Recall-heavy because skin-coloured background near the hand is common and says
+    nothing about the track, while a model off the hand loses recall at once. (Dice,
+    the F1 score, flagged well-tracked frames on such backgrounds as lost.)"""
+    overlap = 0.5 * (foreground_px + model_px - xor_px)
+    if overlap <= 0 or model_px <= 0 or foreground_px <= 0:
+        return 0.0
+    recall, precision = overlap / model_px, overlap / foreground_px
+    return float(5.0 * precision * recall / (4.0 * precision + recall))
 
 
 def average_states(states: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -92,6 +105,7 @@ class Tracker:
         if feasible is not None and feasible.dim != 20:
             raise ValueError(f"feasible: expected 20 finger angles per sample, got {feasible.dim}")
         self.feasible = feasible
+        self._samples = None  # Psi's samples (and float32 copies), loaded on first use
         self.rng = np.random.default_rng(seed)
         self.skin = None
         self.background = None
@@ -196,8 +210,7 @@ class Tracker:
                 self.evaluator, obs, est, self.config.hidden_samples, self._hidden_log
             )[0]
         )
-        denom = obs.foreground_count + parts.model_area_px
-        quality = 1.0 - parts.xor_px / denom if denom > 0 else 0.0
+        quality = track_quality(obs.foreground_count, parts.model_area_px, parts.xor_px)
         self.history.append(est.copy())
         self.history = self.history[-3:]
         return FrameEstimate(
@@ -261,19 +274,42 @@ class Tracker:
             simplices[:, 1:, :] += (signs * np.radians(8.0))[:, :, None] * np.eye(20)
             return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
         k = min(c.finger_neighbours, psi.size)
-        idx, _ = psi.knn(theta, k)
-        samples = np.asarray(psi.samples)
+        samples = self._psi_samples()
         if c.finger_simplex == "samples":
+            idx = self._wide_neighbours(theta, k)
             # 20 distinct neighbours per particle, uniformly (a random permutation's head).
             pick = np.argsort(self.rng.random((m, k)), axis=1)[:, :20]
             simplices[:, 1:, :] = samples[np.take_along_axis(idx, pick, axis=1)]
         else:
+            idx, _ = psi.knn(theta, k)
             min_std = np.radians(c.finger_min_step_deg)
             for i in range(m):
                 vt, std = _local_directions(samples[idx[i]], min_std)
                 signs = self.rng.choice([-1.0, 1.0], size=20)
                 simplices[i, 1:, :] += (signs * std * c.finger_step_scale)[:, None] * vt
         return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
+
+    def _psi_samples(self) -> np.ndarray:
+        if self._samples is None:
+            self._samples = np.asarray(self.feasible.samples)
+            s32 = self._samples.astype(np.float32)
+            self._samples32, self._sq_norms = s32, np.einsum("ij,ij->i", s32, s32)
+        return self._samples
+
+    def _wide_neighbours(self, theta: np.ndarray, k: int) -> np.ndarray:
+        """Indices (M, k) of the k nearest samples of Psi (unordered) for each theta.
+
+        Not the FLANN tree: thousands of neighbours are several per cent of Psi, so the
+        tree visits most leaves anyway, and one float32 matrix product over the distinct
+        rows is ~5x faster (k=3000 of 42.7k glove samples, measured)."""
+        self._psi_samples()
+        uniq, inverse = np.unique(theta, axis=0, return_inverse=True)
+        d = self._sq_norms[None, :] - 2.0 * (uniq.astype(np.float32) @ self._samples32.T)
+        if k >= d.shape[1]:
+            near = np.broadcast_to(np.arange(d.shape[1]), d.shape)
+        else:
+            near = np.argpartition(d, k - 1, axis=1)[:, :k]
+        return near[inverse.reshape(-1)]
 
     def _run(self, obs, starts, simplices, free, two_stage, eps, max_iter):
         c = self.config

@@ -125,6 +125,44 @@ def test_fit_from_2d_keypoints_and_hand_length():
         fit_to_keypoints_2d(np.zeros((20, 2)), cam)
 
 
+def test_track_quality_is_the_silhouette_f2_score():
+    from handtrack.tracker import track_quality
+
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        fg = rng.random((60, 80)) < rng.uniform(0.1, 0.6)
+        model = rng.random((60, 80)) < rng.uniform(0.1, 0.6)
+        tp = np.sum(fg & model)
+        p, r = tp / fg.sum(), tp / model.sum()
+        want = 5 * p * r / (4 * p + r)
+        got = track_quality(fg.sum(), model.sum(), np.sum(fg ^ model))
+        assert got == pytest.approx(want, rel=1e-12)
+    assert track_quality(0, 100, 100) == 0.0 and track_quality(100, 0, 100) == 0.0
+
+
+def test_quality_flags_a_model_moved_off_the_hand(sequence, feasible):
+    """On a rendered frame the fitted pose is not lost; the same pose 60 mm to the side
+    (off the hand, onto the background) is."""
+    import cv2
+    from handtrack.io import read_init
+    from handtrack.pipeline import initial_fit
+    from handtrack.tracker import Tracker, track_quality
+
+    cam = ht.Camera.from_json(sequence / "camera.json")
+    fit = initial_fit(read_init(sequence / "init.json"), cam)
+    frame = cv2.imread(str(sorted((sequence / "frames").iterdir())[0]))
+    tracker = Tracker(fit.model, cam, TrackerConfig(), feasible, seed=0)
+    tracker.initialise(frame, fit.state)
+    obs = tracker.observe(frame)
+    moved = fit.state.copy()
+    moved[3] += 60.0
+    q = []
+    for x in (fit.state, moved):
+        parts = tracker.evaluator.parts(obs, x)
+        q.append(track_quality(obs.foreground_count, parts.model_area_px, parts.xor_px))
+    assert q[0] > 0.7 > 0.5 > q[1], q
+
+
 @pytest.mark.parametrize("mode", ["samples", "principal"])
 def test_finger_simplices_come_from_the_feasible_neighbourhood(feasible, mode):
     """The importance function: with "samples" every non-start vertex is a distinct
