@@ -40,28 +40,6 @@ py::array_t<float> float_mat_to_array(const cv::Mat& m) {
   return out;
 }
 
-// CueConfig(**fields): unknown names raise TypeError.
-template <class T>
-std::unique_ptr<T> from_kwargs(const py::kwargs& kwargs, const std::vector<std::string>& fields) {
-  auto value = std::make_unique<T>();
-  py::object view = py::cast(value.get(), py::return_value_policy::reference);
-  for (auto item : kwargs) {
-    const auto key = py::cast<std::string>(item.first);
-    if (std::find(fields.begin(), fields.end(), key) == fields.end())
-      throw py::type_error("unexpected keyword argument '" + key + "'");
-    view.attr(key.c_str()) = item.second;
-  }
-  return value;
-}
-
-std::string repr_fields(const py::object& self, const std::vector<std::string>& fields) {
-  std::string s = py::cast<std::string>(self.attr("__class__").attr("__name__")) + "(";
-  for (size_t i = 0; i < fields.size(); ++i)
-    s += (i ? ", " : "") + fields[i] + "=" +
-         py::cast<std::string>(py::repr(self.attr(fields[i].c_str())));
-  return s + ")";
-}
-
 }  // namespace
 
 void bind_image_cues(py::module_& m) {

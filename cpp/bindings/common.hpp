@@ -7,7 +7,9 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <sstream>
 #include <string>
@@ -121,5 +123,29 @@ void bind_likelihood(py::module_& m);
 void bind_feasible_space(py::module_& m);
 void bind_nelder_mead(py::module_& m);
 void bind_tracker(py::module_& m);
+
+// Config(**fields) for a bound config struct: each keyword sets the attribute of
+// that name; a name not in `fields` raises TypeError (as a Python constructor would).
+template <class T>
+std::unique_ptr<T> from_kwargs(const py::kwargs& kwargs, const std::vector<std::string>& fields) {
+  auto value = std::make_unique<T>();
+  py::object view = py::cast(value.get(), py::return_value_policy::reference);
+  for (auto item : kwargs) {
+    const auto key = py::cast<std::string>(item.first);
+    if (std::find(fields.begin(), fields.end(), key) == fields.end())
+      throw py::type_error("unexpected keyword argument '" + key + "'");
+    view.attr(key.c_str()) = item.second;
+  }
+  return value;
+}
+
+// "Name(field=value, ...)" for a config struct's __repr__.
+inline std::string repr_fields(const py::object& self, const std::vector<std::string>& fields) {
+  std::string s = py::cast<std::string>(self.attr("__class__").attr("__name__")) + "(";
+  for (size_t i = 0; i < fields.size(); ++i)
+    s += (i ? ", " : "") + fields[i] + "=" +
+         py::cast<std::string>(py::repr(self.attr(fields[i].c_str())));
+  return s + ")";
+}
 
 }  // namespace handtrack::bindings
