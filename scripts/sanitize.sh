@@ -8,9 +8,10 @@
 # Environment: BUILD_DIR (default build/asan), PY (an interpreter with the
 # requirements-dev.txt packages; default .venv/bin/python), JOBS (default 2),
 # BUILD_TYPE (default RelWithDebInfo; Release with OPT=-O1 compiles ~2x faster),
-# SKIP_CTEST=1 / SKIP_PYTEST=1 to run one half only, SNAPSHOT=1 to build and
-# test the committed HEAD (git archive into $BUILD_DIR/src) instead of the
-# working tree -- for a checkout that others are editing while this runs.
+# SKIP_CTEST=1 / SKIP_PYTEST=1 to run one half only, SNAPSHOT=1 (or a commit)
+# to build and test the committed HEAD (git archive into $BUILD_DIR/src, kept
+# while the commit is the same) instead of the working tree -- for a checkout
+# that others are editing while this runs.
 #
 # The extension is not pip-installed: the Python sources are symlinked into
 # $BUILD_DIR/pkg/handtrack next to the sanitized _core*.so and put first on
@@ -32,9 +33,15 @@ PY=$(cd "$(dirname "$PY")" && pwd)/$(basename "$PY")
 [ -x "$PY" ] || { echo "sanitize: no Python interpreter at $PY (set PY=...)" >&2; exit 2; }
 CMAKE=$(command -v cmake || echo "$(dirname "$PY")/cmake")
 if [ -n "${SNAPSHOT:-}" ]; then
-  rm -rf "$BUILD_DIR/src" && mkdir -p "$BUILD_DIR/src"
-  git archive HEAD | tar -x -C "$BUILD_DIR/src"
-  echo "sanitize: HEAD $(git rev-parse --short HEAD) in $BUILD_DIR/src"
+  REV=$(git rev-parse "$([ "$SNAPSHOT" = 1 ] && echo HEAD || echo "$SNAPSHOT")")
+  if [ "$(cat "$BUILD_DIR/src/.snapshot" 2>/dev/null)" != "$REV" ]; then
+    rm -rf "$BUILD_DIR/src" && mkdir -p "$BUILD_DIR/src"
+    git archive "$REV" | tar -x -C "$BUILD_DIR/src"
+    echo "$REV" > "$BUILD_DIR/src/.snapshot"
+  fi
+  echo "sanitize: commit ${REV:0:7} in $BUILD_DIR/src"
+  # The tests find ../shared/data beside the checkout: give the snapshot one too.
+  [ -d "$ROOT/../shared" ] && ln -sfn "$(cd "$ROOT/../shared" && pwd)" "$BUILD_DIR/shared"
   ROOT="$BUILD_DIR/src"
 fi
 cd "$ROOT"
@@ -64,11 +71,27 @@ if [ -z "${SKIP_PYTEST:-}" ]; then
   cp "$BUILD_DIR"/cmake/_core*.so "$PKG/handtrack/"
   LIBASAN=$(gcc -print-file-name=libasan.so)
   [ -f "$LIBASAN" ] || { echo "sanitize: libasan.so not found (gcc -print-file-name)" >&2; exit 2; }
-  echo "sanitize: pytest with $LIBASAN preloaded, handtrack from $PKG"
+  # libstdc++ too: python does not link it, and without it loaded at start-up
+  # ASan cannot resolve the real __cxa_throw ("CHECK failed ... real___cxa_throw")
+  # and aborts at the first C++ exception.
+  PRELOAD="$LIBASAN:$(gcc -print-file-name=libstdc++.so)"
+  # pytest captures fd 2, and an aborting report would be lost with it.
+  LOGS="$BUILD_DIR/sanitizer-logs"
+  rm -rf "$LOGS" && mkdir -p "$LOGS"
+  export ASAN_OPTIONS="$ASAN_OPTIONS:log_path=$LOGS/asan"
+  export UBSAN_OPTIONS="$UBSAN_OPTIONS:log_path=$LOGS/ubsan"
+  echo "sanitize: pytest with $PRELOAD preloaded, handtrack from $PKG"
   # Check the sanitized module is the one imported before running anything.
-  LD_PRELOAD="$LIBASAN" PYTHONPATH="$PKG" "$PY" -c \
+  LD_PRELOAD="$PRELOAD" PYTHONPATH="$PKG" "$PY" -c \
     "import handtrack._core as c, sys; assert '$PKG' in c.__file__, c.__file__; print(c.__file__)"
   if [ $# -eq 0 ]; then set -- -m "not slow"; fi
-  LD_PRELOAD="$LIBASAN" PYTHONPATH="$PKG" "$PY" -m pytest -q -p no:cacheprovider "$@"
+  status=0
+  LD_PRELOAD="$PRELOAD" PYTHONPATH="$PKG" "$PY" -m pytest -q -p no:cacheprovider "$@" || status=$?
+  if compgen -G "$LOGS/*" > /dev/null; then
+    echo "sanitize: sanitizer reports:" >&2
+    cat "$LOGS"/* >&2
+    status=${status/#0/1}
+  fi
+  [ "$status" -eq 0 ] || exit "$status"
 fi
 echo "sanitize: clean"
