@@ -2,7 +2,9 @@
 
 Usage: python bench/kinematics.py [--n 20000]
 Runs on one core (OMP_NUM_THREADS=1 is set before the core is loaded) and
-prints a table; the last line is one JSON object of named figures.
+prints a table; the last line is one JSON object of named figures. Times are
+the process's CPU time (time.process_time): on a shared machine wall time
+measures the other users' load, CPU time much less so.
 """
 
 import os
@@ -29,9 +31,9 @@ def random_states(rng, n):
 def best_of(fn, repeats=3):
     times = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.process_time()
         fn()
-        times.append(time.perf_counter() - t)
+        times.append(time.process_time() - t)
     return min(times)
 
 
