@@ -119,6 +119,13 @@ void HandModel::check_state(const double* state, const char* argument) {
     if (!std::isfinite(state[i]))
       throw_invalid(std::string(argument) + ": expected finite values, got " +
                     std::to_string(state[i]) + " for " + dof_names()[i]);
+  // Finite is not enough: a rotation vector or translation near 1e300 overflows
+  // in the rotation (norm^2) or the projection and yields NaN image points.
+  constexpr double kMaxGlobal = 1e6;  // rad or mm; the limits are far inside
+  for (int i = 0; i < 6; ++i)
+    if (!(std::abs(state[i]) <= kMaxGlobal))
+      throw_invalid(std::string(argument) + ": expected |" + dof_names()[i] + "| <= 1e6, got " +
+                    std::to_string(state[i]));
   if (!(state[5] > dof_lower()[5]))
     throw_invalid(std::string(argument) + ": expected global_tz_mm > " +
                   std::to_string(dof_lower()[5]) + " (hand in front of the camera), got " +

@@ -103,19 +103,21 @@ void write_outline(const HullInput& h, const uint8_t* idx, int n, Outline& out) 
 // along, and it runs on <= 128 points with no allocation. Used for the palm
 // slab and as the fallback of frustum_outline.
 void convex_hull_sorted(const HullInput& h, const uint8_t* idx, int n, Outline& out) {
-  std::array<uint8_t, kMaxOutlineVertices + 1> hull;
+  // Exact arithmetic keeps <= n + 1 entries; sized for 2n so that inconsistent
+  // rounding can never write past the end (a NaN cross now pops: !(c > 0)).
+  std::array<uint8_t, 2 * kMaxOutlineVertices> hull;
   int k = 0;
   for (int i = 0; i < n; ++i) {  // lower chain
     const int p = idx[i];
-    while (k >= 2 && h.cross(hull[k - 2], hull[k - 1], p) <= 0) --k;
+    while (k >= 2 && !(h.cross(hull[k - 2], hull[k - 1], p) > 0)) --k;
     hull[k++] = uint8_t(p);
   }
   for (int i = n - 2, lower = k + 1; i >= 0; --i) {  // upper chain
     const int p = idx[i];
-    while (k >= lower && h.cross(hull[k - 2], hull[k - 1], p) <= 0) --k;
+    while (k >= lower && !(h.cross(hull[k - 2], hull[k - 1], p) > 0)) --k;
     hull[k++] = uint8_t(p);
   }
-  write_outline(h, hull.data(), std::max(k - 1, 0), out);
+  write_outline(h, hull.data(), std::clamp(k - 1, 0, kMaxOutlineVertices), out);
 }
 
 // Vertices first..first+m-1 in counter-clockwise order (positive area) into

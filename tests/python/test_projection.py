@@ -168,6 +168,14 @@ def test_projector_bad_input(projector):
         projector.silhouette(x)
     with pytest.raises(ValueError, match="roi"):
         projector.silhouette(ht.rest_state(), roi=(0, 0, 0, 5))
+    # Finite but absurd global values overflow to NaN image points (found by ASan +
+    # hypothesis: the hull then overran its buffer); refused, naming the DOF.
+    for i, v in ((0, 1e300), (3, -1e200), (5, 1e7)):
+        x = ht.rest_state()
+        x[i] = v
+        for call in (projector.edge_samples, projector.outlines, projector.silhouette):
+            with pytest.raises(ValueError, match=ht.DOF_NAMES[i]):
+                call(x)
     cfg = ht.ProjectionConfig()
     cfg.num_samples = 3
     with pytest.raises(ValueError, match="num_samples"):
