@@ -309,3 +309,14 @@ def test_kill_mid_run_leaves_a_valid_partial_result(tmp_path):
     n = len(doc["frames"])
     assert 3 <= n < 40 and "complete" not in doc
     assert [f["index"] for f in doc["frames"]] == list(range(n))
+
+
+def test_shipped_configs_load():
+    """Every configs/*.json names only real TrackerConfig fields with valid values."""
+    from pathlib import Path
+
+    configs = sorted((Path(__file__).resolve().parents[2] / "configs").glob("*.json"))
+    assert configs
+    for path in configs:
+        config = TrackerConfig.from_file(path)
+        assert config.to_dict() != TrackerConfig().to_dict(), path
