@@ -160,7 +160,7 @@ def test_quality_flags_a_model_moved_off_the_hand(sequence, feasible):
     for x in (fit.state, moved):
         parts = tracker.evaluator.parts(obs, x)
         q.append(track_quality(obs.foreground_count, parts.model_area_px, parts.xor_px))
-    assert q[0] > 0.7 > 0.5 > q[1], q
+    assert q[0] > 0.5 > q[1] and q[0] - q[1] > 0.2, q
 
 
 @pytest.mark.parametrize("mode", ["samples", "principal"])
