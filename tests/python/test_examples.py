@@ -61,3 +61,32 @@ def test_export_bvh(seq, tmp_path):
     run("export_bvh.py", gt, out)
     mocap = bvh.Bvh(out.read_text())
     assert mocap.nframes == 3
+
+
+def test_demo_command_writes_every_output(tmp_path):
+    """README's first command, on a short sequence: every output exists and agrees."""
+    import json
+
+    import cv2
+
+    out = tmp_path / "demo"
+    r = subprocess.run(
+        [sys.executable, "-m", "handtrack", "demo", "--out", str(out), "--frames", "5"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "mean 2-D error" in r.stdout
+    result = json.loads((out / "result.json").read_text())
+    assert len(result["frames"]) == 5 and result["complete"]
+    accuracy = json.loads((out / "accuracy.json").read_text())
+    assert accuracy["n_frames"] == 5 and accuracy["mean_px"] < 10
+    video = cv2.VideoCapture(str(out / "overlay.mp4"))
+    n = 0
+    while video.read()[0]:
+        n += 1
+    assert n == 5
+    assert cv2.imread(str(out / "angles.png")) is not None
+    assert len((out / "angles.csv").read_text().splitlines()) == 6  # header + 5 frames
+    assert bvh.Bvh((out / "motion.bvh").read_text()).nframes == 5
