@@ -29,8 +29,8 @@ class TrackerConfig:
     # "principal" = steps along the local principal directions of those neighbours.
     finger_simplex: str = "samples"
     finger_neighbours: int = 3000  # k nearest samples of Psi around the particle's theta
-    finger_step_scale: float = 1.0  # initial finger simplex, in local standard deviations
-    finger_min_step_deg: float = 2.0
+    finger_step_scale: float = 1.0  # "principal": simplex steps in local standard deviations
+    finger_min_step_deg: float = 2.0  # "principal": smallest step
     eps_discrete: float = 1e-3  # Eq. 3 for NM^d (rad^2 summed over vertices)
     eps_continuous: float = 1e-5  # Eq. 3 for NM^c (stricter, Sec. 3.2)
     eps_global: float = 1e-3  # Eq. 3 for the global search (mixed rad / mm units)
@@ -77,6 +77,9 @@ class TrackerConfig:
         self.validate()
 
     def validate(self) -> None:
+        def number(v):
+            return isinstance(v, (int, float)) and not isinstance(v, bool)
+
         def check(cond, name, expected):
             if not cond:
                 raise ValueError(f"config: {name} must be {expected}, got {getattr(self, name)!r}")
@@ -97,7 +100,7 @@ class TrackerConfig:
         for name in ("prior_rot_deg", "prior_trans_mm", "prior_finger_deg"):
             v = getattr(self, name)
             check(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and v >= 0,
+                number(v) and v >= 0,
                 name,
                 "a non-negative number (0: no prior)",
             )
@@ -136,13 +139,10 @@ class TrackerConfig:
         ):
             v = getattr(self, name)
             check(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v < 1e6,
+                number(v) and 0 < v < 1e6,
                 name,
                 "a positive number",
             )
-
-        def number(v):
-            return isinstance(v, (int, float)) and not isinstance(v, bool)
 
         for name in (
             "adaptive_coefficients",

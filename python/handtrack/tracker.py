@@ -311,7 +311,7 @@ class Tracker:
             near = np.argpartition(d, k - 1, axis=1)[:, :k]
         return near[inverse.reshape(-1)]
 
-    def _run(self, obs, starts, simplices, free, two_stage, eps, max_iter):
+    def _run(self, obs, starts, simplices, free, two_stage):
         c = self.config
         return _core.run_stage(
             self.evaluator,
@@ -322,9 +322,9 @@ class Tracker:
             two_stage=two_stage,
             feasible=self.feasible if two_stage else None,
             eps_discrete=c.eps_discrete,
-            eps_continuous=eps,
+            eps_continuous=c.eps_continuous if free == FINGERS else c.eps_global,
             max_iter_discrete=c.max_iter_discrete,
-            max_iter_continuous=max_iter,
+            max_iter_continuous=c.max_iter_continuous if free == FINGERS else c.max_iter_global,
             adaptive=c.adaptive_coefficients,
             num_threads=c.threads,
             hidden=c.hidden_samples,
@@ -340,15 +340,7 @@ class Tracker:
         for _ in range(c.max_alternations):
             # Global motion: continuous stochastic NM over g, theta fixed.
             starts = particles[self._draw(c.global_simplices, log_w)]
-            g = self._run(
-                obs,
-                starts,
-                self._global_simplices(starts),
-                GLOBAL,
-                False,
-                c.eps_global,
-                c.max_iter_global,
-            )
+            g = self._run(obs, starts, self._global_simplices(starts), GLOBAL, False)
             nfev += int(g["nfev"].sum())
             g_logw = np.where(g["converged"], g["log_likelihood"], -np.inf)
             if not np.isfinite(g_logw).any():
@@ -357,15 +349,7 @@ class Tracker:
             starts = particles[self._draw(c.finger_simplices, log_w)].copy()
             starts[:, :6] = g["state"][self._draw(c.finger_simplices, g_logw), :6]
             two_stage = c.two_stage and c.use_feasible_space
-            f = self._run(
-                obs,
-                starts,
-                self._finger_simplices(starts),
-                FINGERS,
-                two_stage,
-                c.eps_continuous,
-                c.max_iter_continuous,
-            )
+            f = self._run(obs, starts, self._finger_simplices(starts), FINGERS, two_stage)
             nfev += int(f["nfev"].sum())
             # Sec. 4: new particle = Eq. 4 centroid; weight p(z|x) if converged, else 0.
             particles = f["state"]
