@@ -92,7 +92,16 @@ def cli(*args, process=False, timeout=300):
 
 
 def track_cli(
-    seq, tmp_path, *, input=None, camera=None, init=None, out=None, extra=(), process=False
+    seq,
+    tmp_path,
+    *,
+    input=None,
+    camera=None,
+    init=None,
+    out=None,
+    config=None,
+    extra=(),
+    process=False,
 ):
     return cli(
         "track",
@@ -105,7 +114,7 @@ def track_cli(
         out or tmp_path / "r.json",
         "--no-progress",
         "--config",
-        seq / "fast.json",
+        config or seq / "fast.json",
         *extra,
         process=process,
     )
@@ -367,37 +376,14 @@ def test_cli_init_keypoints_outside_the_image(seq, tmp_path):
 def test_cli_bad_config(seq, tmp_path, cfg, needle):
     p = tmp_path / "cfg.json"
     p.write_text(json.dumps(cfg))
-    r = cli(
-        "track",
-        seq / "frames",
-        "--camera",
-        seq / "camera.json",
-        "--init",
-        seq / "init.json",
-        "--out",
-        tmp_path / "r.json",
-        "--config",
-        p,
-        "--no-progress",
-    )
+    r = track_cli(seq, tmp_path, config=p)
     assert_user_error(r, needle)
 
 
 def test_cli_config_not_json(seq, tmp_path):
     p = tmp_path / "cfg.json"
     p.write_text("finger_simplices = 5\n")
-    r = cli(
-        "track",
-        seq / "frames",
-        "--camera",
-        seq / "camera.json",
-        "--init",
-        seq / "init.json",
-        "--out",
-        tmp_path / "r.json",
-        "--config",
-        p,
-    )
+    r = track_cli(seq, tmp_path, config=p)
     assert_user_error(r, "cfg.json", "not valid JSON")
 
 
@@ -421,19 +407,7 @@ def test_cli_empty_or_wrong_width_glove_file(seq, tmp_path, content, needle):
     (root / "libras_cyberglove22" / "bad.csv").write_text(content)
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({**FAST, "glove_data": str(root)}))
-    r = cli(
-        "track",
-        seq / "frames",
-        "--camera",
-        seq / "camera.json",
-        "--init",
-        seq / "init.json",
-        "--out",
-        tmp_path / "r.json",
-        "--config",
-        cfg,
-        "--no-progress",
-    )
+    r = track_cli(seq, tmp_path, config=cfg)
     assert_user_error(r, "bad.csv", needle)
 
 
@@ -442,19 +416,7 @@ def test_cli_glove_folder_without_recordings(seq, tmp_path):
     root.mkdir()
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({**FAST, "glove_data": str(root)}))
-    r = cli(
-        "track",
-        seq / "frames",
-        "--camera",
-        seq / "camera.json",
-        "--init",
-        seq / "init.json",
-        "--out",
-        tmp_path / "r.json",
-        "--config",
-        cfg,
-        "--no-progress",
-    )
+    r = track_cli(seq, tmp_path, config=cfg)
     assert_user_error(r, "holds none of")
 
 
