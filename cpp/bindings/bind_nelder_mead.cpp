@@ -36,7 +36,7 @@ class PyObjective : public Objective {
 
 NelderMeadOptions make_options(const py::object& feasible, int finger_offset, double eps,
                                int max_iter, double rho, double chi, double psi, double sigma,
-                               bool reseed_degenerate) {
+                               bool reseed_degenerate, bool memoize_samples = true) {
   NelderMeadOptions o;
   o.coefficients = {rho, chi, psi, sigma};
   o.eps = eps;
@@ -44,6 +44,7 @@ NelderMeadOptions make_options(const py::object& feasible, int finger_offset, do
   o.feasible = feasible.is_none() ? nullptr : feasible.cast<const FeasibleSpace*>();
   o.finger_offset = finger_offset;
   o.reseed_degenerate = reseed_degenerate;
+  o.memoize_samples = memoize_samples;
   return o;
 }
 
@@ -85,6 +86,9 @@ void bind_nelder_mead(py::module_& m) {
       .def_readonly("converged", &NelderMeadResult::converged, "Eq. 3 met before max_iter")
       .def_readonly("reseeds", &NelderMeadResult::reseeds,
                     "NM^d: degenerate (coinciding) vertices re-seeded")
+      .def_readonly("cached", &NelderMeadResult::cached,
+                    "NM^d over Psi alone: vertices whose f was known from an earlier visit "
+                    "to the same sample (not counted in nfev)")
       .def("__repr__", [](const NelderMeadResult& r) {
         return "NelderMeadResult(fun=" + std::to_string(r.fun) + ", nit=" + std::to_string(r.nit) +
                ", nfev=" + std::to_string(r.nfev) +
@@ -101,7 +105,7 @@ void bind_nelder_mead(py::module_& m) {
       "_nelder_mead",
       [](const py::function& fun, const py::handle& initial_simplex, const py::object& feasible,
          int finger_offset, double eps, int max_iter, double rho, double chi, double psi,
-         double sigma, bool reseed_degenerate) {
+         double sigma, bool reseed_degenerate, bool memoize_samples) {
         py::array raw = py::array::ensure(initial_simplex);
         if (!raw || raw.ndim() != 2 || raw.shape(1) < 1)
           throw py::value_error("initial_simplex: expected shape (n+1, n), got " +
@@ -111,12 +115,12 @@ void bind_nelder_mead(py::module_& m) {
         if (!feasible.is_none()) require_bounded(s, "initial_simplex", kMaxFeasibleCoordinate);
         PyObjective f(fun, int(s.shape(1)));
         const auto o = make_options(feasible, finger_offset, eps, max_iter, rho, chi, psi, sigma,
-                                    reseed_degenerate);
+                                    reseed_degenerate, memoize_samples);
         return nelder_mead(f, rows_view(s), o);
       },
       py::arg("fun"), py::arg("initial_simplex"), py::arg("feasible"), py::arg("finger_offset"),
       py::arg("eps"), py::arg("max_iter"), py::arg("rho"), py::arg("chi"), py::arg("psi"),
-      py::arg("sigma"), py::arg("reseed_degenerate"));
+      py::arg("sigma"), py::arg("reseed_degenerate"), py::arg("memoize_samples"));
 
   m.def(
       "_nelder_mead_batch",

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <exception>
 #include <limits>
+#include <unordered_map>
 #include <utility>
 
 #include "handtrack/error.hpp"
@@ -88,6 +89,7 @@ class Engine {
       const size_t k = size_t(std::min<std::ptrdiff_t>(o_.feasible->size(), n_ + 2));
       nn_idx_.resize(k);
       nn_d2_.resize(k);
+      memo_ = o_.memoize_samples && o_.finger_offset == 0 && o_.feasible->dim() == n_;
     }
   }
 
@@ -101,12 +103,13 @@ class Engine {
       // NM^d starts on Ψ: project the initial vertices too.
       for (size_t j = 0; j < m_; ++j) {
         std::copy(v(j), v(j) + n_, old_.begin());
-        project(v(j), int(j));
+        initial_sample_[j] = project(v(j), int(j));
         moved_initial = moved_initial || !std::equal(old_.begin(), old_.end(), v(j));
       }
     }
     const bool reuse = f0 && !moved_initial;
-    for (size_t j = 0; j < m_; ++j) fsim_[j] = reuse ? (*f0)[Eigen::Index(j)] : eval(v(j));
+    for (size_t j = 0; j < m_; ++j)
+      fsim_[j] = reuse ? (*f0)[Eigen::Index(j)] : eval(v(j), initial_sample_[j]);
     sort();
 
     const auto& c = o_.coefficients;
@@ -196,8 +199,8 @@ class Engine {
           double* x = v(size_t(slot));
           std::copy(x, x + n_, old_.begin());
           for (int i = 0; i < n_; ++i) x[i] = x0[i] + c.sigma * (x[i] - x0[i]);
-          if (o_.feasible) project(x, slot);
-          fsim_[size_t(slot)] = eval(x);
+          const std::ptrdiff_t sample = o_.feasible ? project(x, slot) : -1;
+          fsim_[size_t(slot)] = eval(x, sample);
           for (int i = 0; i < n_; ++i) {
             const double d = x[i] - old_[size_t(i)];
             moved += d * d;
@@ -217,16 +220,29 @@ class Engine {
  private:
   double* v(size_t slot) { return sim_.data() + slot * size_t(n_); }
 
-  double eval(const double* x) {
+  // f(x). `sample` >= 0: x is that sample of Ψ (NM^d). When the whole vector
+  // is a sample (memo_), f is a function of the index, and a discrete search
+  // revisits samples often (shrinks and contractions snap back onto them),
+  // so each sample is evaluated once per search: same result, fewer calls.
+  double eval(const double* x, std::ptrdiff_t sample = -1) {
+    if (memo_ && sample >= 0) {
+      const auto hit = memo_f_.find(sample);
+      if (hit != memo_f_.end()) {
+        ++cached_;
+        return hit->second;
+      }
+    }
     ++nfev_;
-    const double y = f_.evaluate(x);
-    return std::isnan(y) ? std::numeric_limits<double>::infinity() : y;
+    double y = f_.evaluate(x);
+    if (std::isnan(y)) y = std::numeric_limits<double>::infinity();
+    if (memo_ && sample >= 0) memo_f_.emplace(sample, y);
+    return y;
   }
 
   // A candidate vertex that would replace `slot`: on Ψ for NM^d, then f.
   double trial(double* x, int slot) {
-    if (o_.feasible) project(x, slot);
-    return eval(x);
+    const std::ptrdiff_t sample = o_.feasible ? project(x, slot) : -1;
+    return eval(x, sample);
   }
 
   bool coincides(const double* x, int slot) const {
@@ -239,30 +255,36 @@ class Engine {
   }
 
   // [θ]⁺ (Sec. 3.2) on the finger sub-vector of x, which will occupy `slot`.
-  void project(double* x, int slot) {
+  // Returns the index of the sample now in x.
+  std::ptrdiff_t project(double* x, int slot) {
     const FeasibleSpace& fs = *o_.feasible;
     double* theta = x + o_.finger_offset;
     const int d = fs.dim();
-    if (!o_.reseed_degenerate) {
-      const double* s = fs.sample(fs.nearest(theta));
+    const auto put = [&](std::ptrdiff_t i) {
+      const double* s = fs.sample(i);
       std::copy(s, s + d, theta);
-      return;
-    }
-    // The n+2 nearest samples: at most n other vertices can block them, so one
-    // is free whenever Ψ has that many samples.
+      return i;
+    };
+    // The nearest sample alone first: in 20-D the exact kd-tree search for
+    // one neighbour costs a fraction of one for n+2.
+    const std::ptrdiff_t nearest = fs.nearest(theta);
+    if (!o_.reseed_degenerate) return put(nearest);
+    std::copy(theta, theta + d, query_.begin());
+    put(nearest);
+    if (!coincides(x, slot)) return nearest;
+    // It coincides with another vertex. The n+2 nearest samples: at most n
+    // other vertices can block them, so one is free whenever Ψ has that many.
     const int k = int(nn_idx_.size());
-    fs.knn(theta, k, nn_idx_.data(), nn_d2_.data());
+    fs.knn(query_.data(), k, nn_idx_.data(), nn_d2_.data());
     for (int r = 0; r < k; ++r) {
-      const double* s = fs.sample(nn_idx_[size_t(r)]);
-      std::copy(s, s + d, theta);
+      put(nn_idx_[size_t(r)]);
       if (!coincides(x, slot)) {
-        if (r > 0) ++reseeds_;
-        return;
+        ++reseeds_;
+        return nn_idx_[size_t(r)];
       }
     }
     // Ψ too small to avoid a coincidence: keep the nearest sample.
-    const double* s = fs.sample(nn_idx_[0]);
-    std::copy(s, s + d, theta);
+    return put(nearest);
   }
 
   // Stable insertion sort of the slots by f: ties keep their previous rank and
@@ -296,6 +318,7 @@ class Engine {
     r.nit = nit;
     r.nfev = nfev_;
     r.reseeds = reseeds_;
+    r.cached = cached_;
     return r;
   }
 
@@ -309,7 +332,12 @@ class Engine {
   std::vector<double> xbar_, xr_, xe_, xc_, old_;
   std::vector<std::ptrdiff_t> nn_idx_;
   std::vector<double> nn_d2_;
+  std::vector<double> query_ = std::vector<double>(size_t(o_.feasible ? o_.feasible->dim() : 0));
+  std::vector<std::ptrdiff_t> initial_sample_ = std::vector<std::ptrdiff_t>(m_, -1);
+  bool memo_ = false;
+  std::unordered_map<std::ptrdiff_t, double> memo_f_;  // NM^d: f per sample index
   std::int64_t nfev_ = 0;
+  std::int64_t cached_ = 0;
   int reseeds_ = 0;
 };
 

@@ -78,6 +78,7 @@ def nelder_mead(
     feasible: _core.FeasibleSpace | None = None,
     finger_offset: int = 0,
     reseed_degenerate: bool = True,
+    memoize: bool = True,
 ) -> NelderMeadResult:
     """Minimise ``fun`` from ``initial_simplex`` (n+1, n).
 
@@ -85,7 +86,12 @@ def nelder_mead(
     ``[finger_offset : finger_offset + feasible.dim]`` are replaced by their
     nearest sample in the feasible space. Returns an object with ``x``, ``fun``,
     ``nit``, ``nfev``, ``simplex`` (best first), ``fvals``, ``centroid`` (Eq. 4),
-    ``converged`` (Eq. 3 met before ``max_iter``) and ``reseeds``.
+    ``converged`` (Eq. 3 met before ``max_iter``), ``reseeds`` and ``cached``.
+
+    With ``feasible`` over the whole vector (``finger_offset`` 0, n = ``feasible.dim``)
+    ``fun`` is called once per sample and its value remembered for the rest of the
+    search (``cached`` counts the reuses); pass ``memoize=False`` if ``fun`` is not a
+    function of x alone.
     """
     if not callable(fun):
         raise TypeError(f"fun: expected a callable, got {type(fun).__name__}")
@@ -102,6 +108,7 @@ def nelder_mead(
         psi,
         sigma,
         bool(reseed_degenerate),
+        bool(memoize),
     )
 
 

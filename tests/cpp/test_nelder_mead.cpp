@@ -192,6 +192,37 @@ TEST(NelderMead, DiscreteStageOnlyVisitsSamples) {
   EXPECT_EQ(distinct.size(), 6u);
 }
 
+TEST(NelderMead, DiscreteStageEvaluatesEachSampleOnce) {
+  // NM^d over Ψ alone memoises f per sample: the same search as without the
+  // memo (f is deterministic), with fewer evaluations.
+  const RowMatrixXd psi = random_rows(3000, 5, 2.0, 7);
+  const FeasibleSpace fs(psi);
+  NelderMeadOptions o;
+  o.feasible = &fs;
+  o.eps = 1e-12;
+  o.max_iter = 300;
+  const RowMatrixXd s0 =
+      make_initial_simplex(Eigen::VectorXd::Zero(5), Eigen::VectorXd::Constant(5, 0.8));
+  Recording memo_f(make_test_objective("rosenbrock", 5));
+  const auto memo = nelder_mead(memo_f, s0, o);
+  o.memoize_samples = false;
+  Recording plain_f(make_test_objective("rosenbrock", 5));
+  const auto plain = nelder_mead(plain_f, s0, o);
+
+  EXPECT_EQ(memo.simplex, plain.simplex);
+  EXPECT_EQ(memo.fvals, plain.fvals);
+  EXPECT_EQ(memo.nit, plain.nit);
+  EXPECT_EQ(memo.converged, plain.converged);
+  EXPECT_EQ(plain.cached, 0);
+  EXPECT_GT(memo.cached, 0);
+  EXPECT_EQ(memo.nfev + memo.cached, plain.nfev);
+  EXPECT_EQ(memo.nfev, std::int64_t(memo_f.seen.size()));
+  const std::set<std::vector<double>> distinct(memo_f.seen.begin(), memo_f.seen.end());
+  EXPECT_EQ(distinct.size(), memo_f.seen.size());  // no sample evaluated twice
+  const std::set<std::vector<double>> plain_distinct(plain_f.seen.begin(), plain_f.seen.end());
+  EXPECT_EQ(plain_distinct, distinct);  // the same samples, revisited without the memo
+}
+
 TEST(NelderMead, DiscreteStageWithFingerOffsetProjectsOnlyTheFingers) {
   // x = (2 free "global" entries, 3 "finger" entries on Ψ).
   const RowMatrixXd psi = random_rows(800, 3, 2.0, 4);

@@ -111,6 +111,30 @@ def test_discrete_vertices_are_members_of_psi_and_two_stage_not_worse():
         assert t.nfev == t.discrete.nfev + t.continuous.nfev
 
 
+def test_discrete_search_calls_fun_once_per_sample():
+    rng = np.random.default_rng(5)
+    fs = handtrack.FeasibleSpace(rng.uniform(-2, 2, (3000, 5)))
+    s0 = rng.uniform(-1.5, 1.5, (6, 5))
+    calls = {True: [], False: []}
+    runs = {}
+    for memoize in (True, False):
+
+        def f(x, log=calls[memoize]):
+            log.append(tuple(x))
+            return float(rosen(x))
+
+        runs[memoize] = handtrack.nelder_mead(
+            f, s0, feasible=fs, eps=1e-12, max_iter=300, memoize=memoize
+        )
+    memo, plain = runs[True], runs[False]
+    np.testing.assert_array_equal(memo.simplex, plain.simplex)
+    np.testing.assert_array_equal(memo.fvals, plain.fvals)
+    assert memo.nit == plain.nit and plain.cached == 0
+    assert len(calls[True]) == memo.nfev == len(set(calls[True]))  # each sample once
+    assert len(calls[False]) == plain.nfev == memo.nfev + memo.cached > memo.nfev
+    assert set(calls[False]) == set(calls[True])
+
+
 def test_batched_two_stage_equals_one_at_a_time():
     rng = np.random.default_rng(4)
     fs = handtrack.FeasibleSpace(rng.uniform(-2, 2, (3000, 8)))

@@ -64,6 +64,10 @@ struct NelderMeadOptions {
   // vertex is re-seeded with the nearest sample of its pre-projection point
   // that makes it distinct (deterministic: no random numbers involved).
   bool reseed_degenerate = true;
+  // NM^d over Ψ alone (finger_offset 0, n = feasible->dim): f is evaluated
+  // once per sample and remembered for the rest of the search. Turn off for
+  // an objective that is not a function of x alone (e.g. noisy).
+  bool memoize_samples = true;
 };
 
 struct NelderMeadResult {
@@ -76,6 +80,9 @@ struct NelderMeadResult {
   int nit = 0;               // iterations done
   std::int64_t nfev = 0;     // objective evaluations
   int reseeds = 0;           // NM^d: degenerate vertices re-seeded
+  // NM^d over Ψ alone (finger_offset 0, n = feasible->dim): vertices whose f
+  // was known from an earlier visit to the same sample, so not evaluated.
+  std::int64_t cached = 0;
 };
 
 struct TwoStageResult {
