@@ -7,6 +7,14 @@ from dataclasses import dataclass, field
 
 from . import _core
 
+# Where the tracker departs from LikelihoodConfig's defaults (the paper's Sec. 5 terms).
+# Orientation gating: an edge pixel counts only where the image gradient is within 30 deg
+# of the sample normal. Clutter and the hand's own inner edges (a curled finger in front
+# of the palm) then stop matching outline samples that cross them at an angle; measured
+# on the paper table (BENCHMARKS.md), it is what moved the paper sequence's first lost
+# frame from 27 to 145 (palm_rotation, a palm turning edge-on, loses more frames).
+TRACKER_LIKELIHOOD_DEFAULTS = {"orientation_gating": True}
+
 
 @dataclass
 class TrackerConfig:
@@ -64,7 +72,9 @@ class TrackerConfig:
     foreground_roi_margin_px: float = (
         30.0  # foreground kept this close to the last estimate (0: all)
     )
-    likelihood: dict = field(default_factory=dict)  # LikelihoodConfig fields
+    # LikelihoodConfig fields, over TRACKER_LIKELIHOOD_DEFAULTS (a field left out keeps
+    # the tracker's default, not LikelihoodConfig's).
+    likelihood: dict = field(default_factory=lambda: dict(TRACKER_LIKELIHOOD_DEFAULTS))
     cues: dict = field(default_factory=dict)  # CueConfig fields
     # --- track quality ---
     lost_quality: float = 0.5  # quality (silhouette F2 score, 0..1) below this: lost
@@ -190,7 +200,8 @@ class TrackerConfig:
         self.cue_config()
 
     def likelihood_config(self) -> _core.LikelihoodConfig:
-        return _apply(_core.LikelihoodConfig(), self.likelihood, "likelihood")
+        fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood}
+        return _apply(_core.LikelihoodConfig(), fields, "likelihood")
 
     def cue_config(self) -> _core.CueConfig:
         return _apply(_core.CueConfig(), self.cues, "cues")

@@ -95,6 +95,19 @@ def test_average_states_averages_rotations_properly():
     assert mean[5] == pytest.approx(450)
 
 
+def test_tracker_likelihood_defaults_survive_a_partial_likelihood_config(tmp_path):
+    raw = ht._core.LikelihoodConfig()
+    assert not raw.orientation_gating  # the paper's terms
+    assert TrackerConfig().likelihood_config().orientation_gating  # the tracker's default
+    p = tmp_path / "cfg.json"
+    p.write_text('{"likelihood": {"sigma_e_px": 3.0}}')
+    lc = TrackerConfig.from_file(p).likelihood_config()
+    assert lc.orientation_gating and lc.sigma_e_px == 3.0
+    p.write_text('{"likelihood": {"orientation_gating": false}}')
+    assert not TrackerConfig.from_file(p).likelihood_config().orientation_gating
+    assert TrackerConfig().to_dict()["likelihood"] == {"orientation_gating": True}
+
+
 def test_config_from_file_errors(tmp_path):
     p = tmp_path / "cfg.json"
     p.write_text('{"finger_simplices": 5, "bogus": 1}')
