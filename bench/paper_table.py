@@ -3,12 +3,17 @@ synthetic sequences with ground truth.
 
 Usage: python bench/paper_table.py [--frames 150] [--sequences paper fist ...]
                                    [--methods mcnm condensation mcnm_nmc_only mcnm_no_psi]
-                                   [--out bench/out/paper_table]
+                                   [--out bench/out/paper_table] [--seeds 0 1 2]
 
 Per method: mean 2-D keypoint error (px), mean 3-D error (mm), mean joint-angle
 error (deg), lost frames (mean 2-D error > 0.2 x the ground-truth wrist-to-
 middle-MCP length in px), first lost frame, seconds per frame. The last line
 is one JSON object of named figures.
+
+A tracked sequence is chaotic (once the hand is lost, the rest follows), so
+one seed per cell says little: --seeds renders every sequence once per seed
+(and tracks it with that seed), and the summary gives the mean over all runs
+and, per method, the spread (standard deviation) of the per-seed means.
 """
 
 from __future__ import annotations
@@ -41,51 +46,58 @@ def main() -> None:
     ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS))
     ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seeds", type=int, nargs="+", help="several seeds (overrides --seed)")
     ap.add_argument("--config", type=Path, help="base TrackerConfig JSON for every method")
     args = ap.parse_args()
     base = json.loads(args.config.read_text()) if args.config else {}
     args.out.mkdir(parents=True, exist_ok=True)
     feasible = load_feasible_space(TrackerConfig(), seed=args.seed)
+    seeds = args.seeds or [args.seed]
     rows = {m: [] for m in args.methods}
-    for name in args.sequences:
-        seq = args.out / "sequences" / f"{name}_{args.frames}"
-        if not (seq / "gt.json").exists():
-            make_sequence(name, seq, n_frames=args.frames, seed=args.seed)
-        camera = ht.Camera.from_json(seq / "camera.json")
-        for method in args.methods:
-            config = TrackerConfig(**{**base, **METHODS[method]})
-            out = args.out / f"{name}_{method}.json"
-            t = time.perf_counter()
-            summary = track(
-                seq / "frames",
-                seq / "camera.json",
-                seq / "init.json",
-                out,
-                config=config,
-                seed=args.seed,
-                progress=False,
-                feasible=feasible,
-            )
-            seconds = time.perf_counter() - t
-            _, s = evaluate_track(out, seq / "gt.json", camera)
-            s.update(
-                sequence=name,
-                s_per_frame=seconds / summary.frames,
-                evals_per_frame=summary.evaluations / summary.frames,
-            )
-            rows[method].append(s)
-            print(
-                f"{name:17s} {method:14s} px {s['mean_px']:7.2f}  mm {s['mean_mm']:7.1f}  "
-                f"deg {s['mean_angle_deg']:6.1f}  lost {s['lost_pct']:5.1f}%  first lost "
-                f"{s['first_lost']!s:>4}  s/frame {s['s_per_frame']:.3f}",
-                flush=True,
-            )
+    for seed in seeds:
+        for name in args.sequences:
+            # Seed 0 keeps the folder name of single-seed runs, so their renderings are reused.
+            suffix = "" if seed == 0 else f"_s{seed}"
+            seq = args.out / "sequences" / f"{name}_{args.frames}{suffix}"
+            if not (seq / "gt.json").exists():
+                make_sequence(name, seq, n_frames=args.frames, seed=seed)
+            camera = ht.Camera.from_json(seq / "camera.json")
+            for method in args.methods:
+                config = TrackerConfig(**{**base, **METHODS[method]})
+                out = args.out / f"{name}{suffix}_{method}.json"
+                t = time.perf_counter()
+                summary = track(
+                    seq / "frames",
+                    seq / "camera.json",
+                    seq / "init.json",
+                    out,
+                    config=config,
+                    seed=seed,
+                    progress=False,
+                    feasible=feasible,
+                )
+                seconds = time.perf_counter() - t
+                _, s = evaluate_track(out, seq / "gt.json", camera)
+                s.update(
+                    sequence=name,
+                    seed=seed,
+                    s_per_frame=seconds / summary.frames,
+                    evals_per_frame=summary.evaluations / summary.frames,
+                )
+                rows[method].append(s)
+                print(
+                    f"{name:17s} {seed:4d} {method:14s} px {s['mean_px']:7.2f}  mm "
+                    f"{s['mean_mm']:7.1f}  deg {s['mean_angle_deg']:6.1f}  lost "
+                    f"{s['lost_pct']:5.1f}%  first lost {s['first_lost']!s:>4}  s/frame "
+                    f"{s['s_per_frame']:.3f}",
+                    flush=True,
+                )
     print()
     print(
         f"{'method':14s} {'px':>7s} {'mm':>7s} {'deg':>6s} {'lost %':>7s} {'s/frame':>8s}"
         f" {'frames/s':>8s} {'evals/frame':>11s}"
     )
-    figures = {"frames_per_sequence": args.frames, "sequences": args.sequences}
+    figures = {"frames_per_sequence": args.frames, "sequences": args.sequences, "seeds": seeds}
     for method, rs in rows.items():
         px = float(np.mean([r["mean_px"] for r in rs]))
         mm = float(np.mean([r["mean_mm"] for r in rs]))
@@ -93,9 +105,23 @@ def main() -> None:
         lost = float(np.mean([r["lost_pct"] for r in rs]))
         spf = float(np.mean([r["s_per_frame"] for r in rs]))
         epf = float(np.mean([r["evals_per_frame"] for r in rs]))
+        # Spread over seeds: the standard deviation of the per-seed means (0 for one seed).
+        per_seed = [
+            (
+                np.mean([r["mean_px"] for r in rs if r["seed"] == sd]),
+                np.mean([r["lost_pct"] for r in rs if r["seed"] == sd]),
+            )
+            for sd in seeds
+        ]
+        px_sd, lost_sd = (float(v) for v in np.std(per_seed, axis=0))
         print(
             f"{method:14s} {px:7.2f} {mm:7.1f} {deg:6.1f} {lost:7.1f} {spf:8.3f} {1 / spf:8.2f}"
             f" {epf:11.0f}"
+            + (
+                f"   (over seeds: px sd {px_sd:.2f}, lost sd {lost_sd:.1f})"
+                if len(seeds) > 1
+                else ""
+            )
         )
         figures.update(
             {
@@ -105,9 +131,11 @@ def main() -> None:
                 f"{method}_lost_pct": lost,
                 f"{method}_fps": 1 / spf,
                 f"{method}_evals_per_frame": epf,
+                f"{method}_mean_px_sd_over_seeds": px_sd,
+                f"{method}_lost_pct_sd_over_seeds": lost_sd,
             }
         )
-        paper = [r for r in rs if r["sequence"] == "paper"]
+        paper = [r for r in rs if r["sequence"] == "paper" and r["seed"] == seeds[0]]
         if paper:
             figures[f"{method}_paper_lost_frames"] = paper[0]["lost_frames"]
             figures[f"{method}_paper_first_lost"] = paper[0]["first_lost"]
