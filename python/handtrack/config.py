@@ -11,8 +11,8 @@ from . import _core
 # Orientation gating: an edge pixel counts only where the image gradient is within 30 deg
 # of the sample normal. Clutter and the hand's own inner edges (a curled finger in front
 # of the palm) then stop matching outline samples that cross them at an angle; measured
-# on the paper table (BENCHMARKS.md: six sequence runs, 6.14 px and 17.9 % lost frames
-# against 6.91 px and 22.7 % ungated; single runs swing either way).
+# on the paper table (BENCHMARKS.md: seven sequence runs, 6.18 px and 17.1 % lost frames
+# against 7.13 px and 23.7 % ungated; single runs swing either way).
 TRACKER_LIKELIHOOD_DEFAULTS = {"orientation_gating": True}
 
 
