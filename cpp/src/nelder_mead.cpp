@@ -99,17 +99,18 @@ class Engine {
       ord_[j] = int(j);
     }
     bool moved_initial = false;
+    std::vector<std::ptrdiff_t> initial_sample(m_, -1);  // NM^d: the Ψ sample at each vertex
     if (o_.feasible) {
       // NM^d starts on Ψ: project the initial vertices too.
       for (size_t j = 0; j < m_; ++j) {
         std::copy(v(j), v(j) + n_, old_.begin());
-        initial_sample_[j] = project(v(j), int(j));
+        initial_sample[j] = project(v(j), int(j));
         moved_initial = moved_initial || !std::equal(old_.begin(), old_.end(), v(j));
       }
     }
     const bool reuse = f0 && !moved_initial;
     for (size_t j = 0; j < m_; ++j)
-      fsim_[j] = reuse ? (*f0)[Eigen::Index(j)] : eval(v(j), initial_sample_[j]);
+      fsim_[j] = reuse ? (*f0)[Eigen::Index(j)] : eval(v(j), initial_sample[j]);
     sort();
 
     const auto& c = o_.coefficients;
@@ -333,7 +334,6 @@ class Engine {
   std::vector<std::ptrdiff_t> nn_idx_;
   std::vector<double> nn_d2_;
   std::vector<double> query_ = std::vector<double>(size_t(o_.feasible ? o_.feasible->dim() : 0));
-  std::vector<std::ptrdiff_t> initial_sample_ = std::vector<std::ptrdiff_t>(m_, -1);
   bool memo_ = false;
   std::unordered_map<std::ptrdiff_t, double> memo_f_;  // NM^d: f per sample index
   std::int64_t nfev_ = 0;
