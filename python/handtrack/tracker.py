@@ -18,10 +18,12 @@ One frame:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
+from threadpoolctl import ThreadpoolController
 
 from . import _core
 from .config import TrackerConfig
@@ -42,6 +44,20 @@ class FrameEstimate:
     lost: bool
     nfev: int  # likelihood evaluations this frame
     parts: object  # LikelihoodParts of the estimate
+
+
+@lru_cache(maxsize=1)
+def _blas_controller() -> ThreadpoolController:
+    return ThreadpoolController()  # scans the loaded libraries once (~15 ms)
+
+
+def single_threaded_blas():
+    """Context in which numpy's BLAS runs on one thread. A tracker step calls BLAS
+    only for small products (Psi neighbourhoods: (M, 20) x (20, |Psi|)), and
+    OpenBLAS's workers busy-wait after each call, competing with the OpenMP threads
+    of the next ``run_stage``: on 2 cores that cost ~20 % of a frame's wall time
+    (``configs/fast.json``: 0.164 -> 0.132 s/frame, BENCHMARKS.md)."""
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 def track_quality(foreground_px: float, model_px: float, xor_px: float) -> float:
@@ -190,6 +206,10 @@ class Tracker:
     def step(self, frame: np.ndarray) -> FrameEstimate:
         if self.particles is None:
             raise RuntimeError("call initialise() before step()")
+        with single_threaded_blas():
+            return self._step(frame)
+
+    def _step(self, frame: np.ndarray) -> FrameEstimate:
         obs = self.observe(frame)
         self._hidden_log = (
             _core.clutter_edge_log(self.evaluator, obs, 4096, self._frames_seen)

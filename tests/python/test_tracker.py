@@ -176,6 +176,39 @@ def test_quality_flags_a_model_moved_off_the_hand(sequence, feasible):
     assert q[0] > 0.5 > q[1] and q[0] - q[1] > 0.2, q
 
 
+def test_step_holds_blas_to_one_thread_and_restores_it(sequence, feasible, monkeypatch):
+    """Inside a tracker step numpy's BLAS runs on one thread (its spinning workers
+    would compete with the search stages' OpenMP threads); the caller's setting is
+    back once the step returns."""
+    import cv2
+    from handtrack.io import read_init
+    from handtrack.pipeline import initial_fit
+    from handtrack.tracker import Tracker
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def blas_threads():
+        return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
+
+    cam = ht.Camera.from_json(sequence / "camera.json")
+    fit = initial_fit(read_init(sequence / "init.json"), cam)
+    frames = sorted((sequence / "frames").iterdir())
+    tracker = Tracker(fit.model, cam, TrackerConfig(**FAST), feasible, seed=0)
+    tracker.initialise(cv2.imread(str(frames[0])), fit.state)
+    seen = []
+    original = Tracker._wide_neighbours
+
+    def spy(self, theta, k):
+        seen.append(blas_threads())
+        return original(self, theta, k)
+
+    monkeypatch.setattr(Tracker, "_wide_neighbours", spy)
+    with threadpool_limits(limits=2, user_api="blas"):
+        assert blas_threads() == {2}
+        tracker.step(cv2.imread(str(frames[1])))
+        assert blas_threads() == {2}
+    assert seen and all(s == {1} for s in seen), seen
+
+
 @pytest.mark.parametrize("mode", ["samples", "principal"])
 def test_finger_simplices_come_from_the_feasible_neighbourhood(feasible, mode):
     """The importance function: with "samples" every non-start vertex is a distinct
