@@ -10,6 +10,7 @@ rendered once natively and cached (--cache); the run under valgrind loads it.
         .venv/bin/python bench/likelihood_callgrind.py --cache /tmp/scene.npz
     callgrind_annotate /tmp/cg.out | head -40     # total Ir / --states = instr/eval
 
+--circle-points M projects every cap circle as an M-gon (default 16).
 --general-hull evaluates with ProjectionConfig.general_hull (the sort +
 monotone-chain outline for frustums) for a before/after in the same tree.
 """
@@ -37,6 +38,7 @@ def main() -> None:
     parser.add_argument("--size", default="320x240")
     parser.add_argument("--K", type=int, default=200)
     parser.add_argument("--general-hull", action="store_true")
+    parser.add_argument("--circle-points", type=int, default=16, help="points per cap circle")
     args = parser.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
     if not os.path.exists(args.cache):
@@ -49,6 +51,7 @@ def main() -> None:
     pc = ht.ProjectionConfig()
     pc.num_samples = args.K
     pc.general_hull = args.general_hull
+    pc.circle_points = args.circle_points
     proj = ht.Projector(model, bench.synth.make_camera(size), pc)
     skin = ht.SkinModel()
     skin.learn(img, mask)

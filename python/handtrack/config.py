@@ -68,6 +68,7 @@ class TrackerConfig:
     condensation_finger_deg: float = 4.0
     # --- observation model ---
     num_samples: int = 200  # K edge samples
+    circle_points: int = 16  # each cap circle projected as this polygon (4..64)
     foreground: str = "skin"  # "skin" (learned from frame 0) or "mog2"
     foreground_roi_margin_px: float = (
         30.0  # foreground kept this close to the last estimate (0: all)
@@ -186,6 +187,13 @@ class TrackerConfig:
             "an integer in [64, 5000]",
         )
         check(
+            isinstance(self.circle_points, int)
+            and not isinstance(self.circle_points, bool)
+            and 4 <= self.circle_points <= 64,
+            "circle_points",
+            "an integer in [4, 64]",
+        )
+        check(
             isinstance(self.threads, int)
             and not isinstance(self.threads, bool)
             and 0 <= self.threads <= 1024,
@@ -221,6 +229,7 @@ class TrackerConfig:
     def projection_config(self) -> _core.ProjectionConfig:
         p = _core.ProjectionConfig()
         p.num_samples = self.num_samples
+        p.circle_points = self.circle_points
         return p
 
     @classmethod

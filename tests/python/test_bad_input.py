@@ -364,6 +364,8 @@ def test_cli_init_keypoints_outside_the_image(seq, tmp_path):
         ({"finger_simplices": 5, "bogus": 1}, "unknown key(s) bogus"),
         ({"finger_simplices": 0}, "finger_simplices"),
         ({"num_samples": 10}, "num_samples"),
+        ({"circle_points": 3}, "circle_points"),
+        ({"circle_points": 8.0}, "circle_points"),
         ({"lost_quality": 2}, "lost_quality"),
         ({"method": "magic"}, "method"),
         ({"likelihood": {"sigma_e_px": -1}}, "sigma_e_px"),

@@ -108,6 +108,22 @@ def test_tracker_likelihood_defaults_survive_a_partial_likelihood_config(tmp_pat
     assert TrackerConfig().to_dict()["likelihood"] == {"orientation_gating": True}
 
 
+def test_circle_points_reach_the_tracker_projector(sequence, feasible):
+    """circle_points sets the polygon each cap circle is projected as: a finger's
+    outline has 2 m vertices at most, and more than m when seen from the side."""
+    from handtrack.tracker import Tracker
+
+    cam = ht.Camera.from_json(sequence / "camera.json")
+    for m in (8, 16):
+        config = TrackerConfig(circle_points=m)
+        assert config.projection_config().circle_points == m
+        tracker = Tracker(ht.HandModel(), cam, config, feasible, seed=0)
+        state = np.zeros(26)
+        state[5] = 400.0  # 40 cm in front of the camera, fingers straight
+        sizes = [len(p) for p in tracker.projector.outlines(state)[1:]]  # the 15 phalanges
+        assert m < max(sizes) <= 2 * m, (m, sizes)
+
+
 def test_config_from_file_errors(tmp_path):
     p = tmp_path / "cfg.json"
     p.write_text('{"finger_simplices": 5, "bogus": 1}')
