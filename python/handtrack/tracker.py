@@ -298,7 +298,17 @@ class Tracker:
         if c.finger_simplex == "samples":
             idx = self._wide_neighbours(theta, k)
             # 20 distinct neighbours per particle, uniformly (a random permutation's head).
-            pick = np.argsort(self.rng.random((m, k)), axis=1)[:, :20]
+            # argpartition + sorting the 20 picked: the same head as a full argsort
+            # of the k keys (same draws, same track), at a third of the cost.
+            keys = self.rng.random((m, k))
+            pick = (
+                np.argpartition(keys, 19, axis=1)[:, :20]
+                if k > 20
+                else np.tile(np.arange(k), (m, 1))
+            )
+            pick = np.take_along_axis(
+                pick, np.argsort(np.take_along_axis(keys, pick, axis=1), axis=1), axis=1
+            )
             simplices[:, 1:, :] = samples[np.take_along_axis(idx, pick, axis=1)]
         else:
             idx, _ = psi.knn(theta, k)
