@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 import os
 import re
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -297,3 +298,32 @@ class FrameSource:
             f"FrameSource({str(self.path)!r}, kind={self.kind}, {self.size[0]}x{self.size[1]}, "
             f"{n} frames, {self.fps:g} fps)"
         )
+
+
+_END = object()
+
+
+def read_ahead(items: Iterable) -> Iterator:
+    """The items of ``items`` in order, each next one produced on a worker thread
+    while the caller works on the current one: decoding a frame (OpenCV releases
+    the GIL) overlaps the tracker's Python bookkeeping between its search stages.
+    At most one item is in flight, so frames still stream. An exception raised
+    while producing item i reaches the caller when it asks for item i, as it
+    would without the worker; closing this generator waits for the read in
+    flight, then closes ``items`` (a :class:`FrameSource` iteration releases its
+    video)."""
+    it = iter(items)
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="handtrack-read-ahead")
+    try:
+        pending = pool.submit(next, it, _END)
+        while True:
+            item = pending.result()
+            if item is _END:
+                return
+            pending = pool.submit(next, it, _END)
+            yield item
+    finally:
+        pool.shutdown(wait=True)
+        close = getattr(it, "close", None)
+        if close is not None:
+            close()

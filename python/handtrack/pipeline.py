@@ -6,7 +6,7 @@ This is what ``handtrack track`` runs; scripts can call :func:`track` directly.
 from __future__ import annotations
 
 import time
-from contextlib import ExitStack
+from contextlib import ExitStack, closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +15,7 @@ import numpy as np
 from .calibration import FitResult, fit_to_keypoints, fit_to_keypoints_2d
 from .config import TrackerConfig
 from .feasible import build_feasible_space
-from .frames import FrameSource
+from .frames import FrameSource, read_ahead
 from .glove import default_data_dir
 from .io import read_init
 from .model import KEYPOINT_NAMES, Camera
@@ -155,7 +155,8 @@ def track(
                 dynamic_ncols=True,
             )
         try:
-            for index, frame in source:
+            frames_in = stack.enter_context(closing(read_ahead(source)))
+            for index, frame in frames_in:
                 if max_frames is not None and index >= max_frames:
                     break
                 if index == 0:

@@ -1,10 +1,12 @@
 """FrameSource: folders and videos through real OpenCV I/O, conversions, and every refusal."""
 
+import threading
+
 import cv2
 import numpy as np
 import pytest
 from handtrack import Camera
-from handtrack.frames import FrameSource
+from handtrack.frames import FrameSource, read_ahead
 
 W, H = 96, 64
 
@@ -58,6 +60,41 @@ def test_folder_is_read_lazily_and_a_bad_frame_is_named(tmp_path):
     assert next(it)[0] == 0 and next(it)[0] == 1  # earlier frames still arrive
     with pytest.raises(ValueError, match=r"cannot decode frame .*frame_0002\.png"):
         next(it)
+
+
+def test_read_ahead_reads_the_next_frame_while_the_caller_works(tmp_path):
+    """Frame i + 1 is read while the caller still holds frame i (the caller waits for
+    that read to start; without a worker it would wait forever), frames come in
+    order and equal, and a bad frame raises where it would without the worker."""
+    folder = write_folder(tmp_path / "f", 5)
+    (folder / "frame_0003.png").write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    started = [threading.Event() for _ in range(6)]
+
+    def produce():
+        for k, item in enumerate(FrameSource(folder)):
+            yield item
+            started[k + 1].set()  # the consumer asked for item k + 1 or the worker did
+
+    got = []
+    with pytest.raises(ValueError, match=r"cannot decode frame .*frame_0003\.png"):
+        for i, img in read_ahead(produce()):
+            assert started[i + 1].wait(timeout=30), f"frame {i + 1} was not read ahead"
+            got.append(i)
+            np.testing.assert_array_equal(img, frame(i))
+    assert got == [0, 1, 2]
+
+
+def test_read_ahead_closes_its_source_on_break(tmp_path):
+    """Leaving the loop early closes the underlying iteration (a video is released)
+    once the read in flight is done."""
+    path = write_video(tmp_path / "v.avi", 6)
+    src = FrameSource(path)
+    gen = read_ahead(src)
+    assert next(gen)[0] == 0
+    assert src._cap is not None and src._cap.isOpened()
+    gen.close()
+    assert src._cap is None or not src._cap.isOpened()
+    assert [i for i, _ in read_ahead(FrameSource(path))] == list(range(6))
 
 
 def test_conversions_grayscale_rgba_16bit(tmp_path):
