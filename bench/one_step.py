@@ -6,8 +6,12 @@ that have little to do with them (bench/paper_table.py). Here every tested
 frame t starts afresh from the ground truth of frame t - lag (all particles
 there, appearance learned on frame 0 from the true pose) and makes one
 tracker step on frame t; the 2-D keypoint error of that step is recorded.
-lag = 1 measures the search and the likelihood at tracking speed; a larger
-lag measures the basin (how far off a start may be and still be pulled in).
+lag = 1 measures the search and the likelihood on the motion of one frame; a
+larger lag measures the basin (how far off a start may be and still be pulled
+in). A fresh tracker has no history, so the one step makes no velocity
+prediction and a "mog2" foreground starts from an empty background model:
+the figures say how well a configuration searches, not how a whole track of
+it goes (that is bench/paper_table.py's job).
 
 The model is the one that rendered the sequence (its true hand size), so the
 figures leave out the calibration of frame 0, which every configuration
@@ -78,10 +82,16 @@ def main() -> None:
     args = ap.parse_args()
     if min(args.lag) < 1 or args.every < 1:
         ap.error("--lag and --every must be >= 1")
-    configs = {p.stem: TrackerConfig.from_file(p) for p in args.config or []} or {
-        "paper": TrackerConfig()
-    }
-    feasible = load_feasible_space(TrackerConfig(), seed=0)
+    if max(args.lag) >= args.frames:
+        ap.error(f"--lag must be below --frames ({args.frames})")
+    paths = args.config or []
+    if len({p.stem for p in paths}) < len(paths):
+        ap.error("--config files need distinct names: results are keyed by the file's stem")
+    configs = {p.stem: TrackerConfig.from_file(p) for p in paths} or {"paper": TrackerConfig()}
+    feasible = {}  # Psi per glove_data setting, built once
+    for config in configs.values():
+        if config.glove_data not in feasible:
+            feasible[config.glove_data] = load_feasible_space(config, seed=0)
     sequences = []
     for seed in args.seeds:
         for name in args.sequences:
@@ -100,7 +110,9 @@ def main() -> None:
             rows = [
                 r
                 for seq, seed in sequences
-                for r in step_errors(seq, config, feasible, lag, args.every, seed)
+                for r in step_errors(
+                    seq, config, feasible[config.glove_data], lag, args.every, seed
+                )
             ]
             e = np.array([r[0] for r in rows])
             evals = float(np.mean([r[1] for r in rows]))

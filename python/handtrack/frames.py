@@ -101,7 +101,8 @@ class FrameSource:
         size: (width, height) px of every frame.
         conversions: notes such as "grayscale -> BGR (first: frame_0000.png)",
             one per kind of conversion applied so far.
-        frames_read: frames yielded by the last (or current) iteration.
+        frames_read: frames yielded by the last (or current) iteration (under
+            :func:`read_ahead`, that counts the frame read ahead).
         truncated: True once an iteration of a video ended before the frame
             count the container announced (a damaged or cut file).
 

@@ -6,8 +6,9 @@ This is what ``handtrack track`` runs; scripts can call :func:`track` directly.
 from __future__ import annotations
 
 import time
-from contextlib import ExitStack, closing
+from contextlib import ExitStack
 from dataclasses import dataclass
+from itertools import islice
 from pathlib import Path
 
 import numpy as np
@@ -154,11 +155,10 @@ def track(
                 desc=f"track ({config.method})",
                 dynamic_ncols=True,
             )
+        source_iter = iter(source)
+        frames_in = read_ahead(islice(source_iter, max_frames))  # max_frames None: all
         try:
-            frames_in = stack.enter_context(closing(read_ahead(source)))
             for index, frame in frames_in:
-                if max_frames is not None and index >= max_frames:
-                    break
                 if index == 0:
                     tracker.initialise(frame, fit.state)
                 est = tracker.step(frame)
@@ -193,6 +193,9 @@ def track(
         except KeyboardInterrupt:
             interrupted = True
         finally:
+            # The read in flight finishes before the source's state (truncated) is read.
+            frames_in.close()
+            source_iter.close()
             if bar:
                 bar.close()
         if frames == 0 and not interrupted:

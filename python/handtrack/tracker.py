@@ -48,15 +48,18 @@ class FrameEstimate:
 
 @lru_cache(maxsize=1)
 def _blas_controller() -> ThreadpoolController:
-    return ThreadpoolController()  # scans the loaded libraries once (~15 ms)
+    # Scans the loaded libraries once (~15 ms); numpy's BLAS is loaded by then.
+    return ThreadpoolController()
 
 
 def single_threaded_blas():
     """Context in which numpy's BLAS runs on one thread. A tracker step calls BLAS
     only for small products (Psi neighbourhoods: (M, 20) x (20, |Psi|)), and
     OpenBLAS's workers busy-wait after each call, competing with the OpenMP threads
-    of the next ``run_stage``: on 2 cores that cost ~20 % of a frame's wall time
-    (``configs/fast.json``: 0.164 -> 0.132 s/frame, BENCHMARKS.md)."""
+    of the next ``run_stage``: on 2 cores that cost over a quarter of a frame's wall
+    time (``configs/fast.json``: 0.197 -> 0.144 s/frame, BENCHMARKS.md "Speed").
+    The limit is process-wide while it lasts: trackers stepping in several threads
+    at once may restore each other's setting out of order."""
     return _blas_controller().limit(limits=1, user_api="blas")
 
 

@@ -85,15 +85,37 @@ def test_read_ahead_reads_the_next_frame_while_the_caller_works(tmp_path):
 
 
 def test_read_ahead_closes_its_source_on_break(tmp_path):
-    """Leaving the loop early closes the underlying iteration (a video is released)
-    once the read in flight is done."""
-    path = write_video(tmp_path / "v.avi", 6)
-    src = FrameSource(path)
+    """Leaving the loop early closes the underlying iterator itself, after the read in
+    flight (not only when the garbage collector gets to it: the test keeps a
+    reference), and a video under it is released."""
+
+    class Source:
+        def __init__(self):
+            self.closed_after = None
+            self.produced = 0
+
+        def __iter__(self):
+            return self
+
+        def __next__(self):
+            self.produced += 1
+            return self.produced
+
+        def close(self):
+            self.closed_after = self.produced
+
+    src = Source()
     gen = read_ahead(src)
-    assert next(gen)[0] == 0
-    assert src._cap is not None and src._cap.isOpened()
+    assert next(gen) == 1
     gen.close()
-    assert src._cap is None or not src._cap.isOpened()
+    assert src.closed_after == 2  # item 2 was in flight when the caller left
+
+    path = write_video(tmp_path / "v.avi", 6)
+    video = FrameSource(path)
+    gen = read_ahead(video)
+    assert next(gen)[0] == 0 and video._cap is not None and video._cap.isOpened()
+    gen.close()
+    assert video._cap is None
     assert [i for i, _ in read_ahead(FrameSource(path))] == list(range(6))
 
 

@@ -205,6 +205,13 @@ def test_step_holds_blas_to_one_thread_and_restores_it(sequence, feasible, monke
     def blas_threads():
         return {i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}
 
+    # threadpoolctl must see numpy's own BLAS (older releases miss the scipy-openblas
+    # build numpy ships), or the limit would not reach the products it is for.
+    numpy_blas = [
+        i for i in threadpool_info() if i["user_api"] == "blas" and "numpy" in i["filepath"]
+    ]
+    assert numpy_blas, threadpool_info()
+
     cam = ht.Camera.from_json(sequence / "camera.json")
     fit = initial_fit(read_init(sequence / "init.json"), cam)
     frames = sorted((sequence / "frames").iterdir())
