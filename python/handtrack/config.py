@@ -91,6 +91,9 @@ class TrackerConfig:
         def number(v):
             return isinstance(v, (int, float)) and not isinstance(v, bool)
 
+        def integer(v):
+            return isinstance(v, int) and not isinstance(v, bool)
+
         def check(cond, name, expected):
             if not cond:
                 raise ValueError(f"config: {name} must be {expected}, got {getattr(self, name)!r}")
@@ -127,7 +130,7 @@ class TrackerConfig:
         ):
             v = getattr(self, name)
             check(
-                isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 1_000_000,
+                integer(v) and 1 <= v <= 1_000_000,
                 name,
                 "a positive integer",
             )
@@ -182,21 +185,17 @@ class TrackerConfig:
             number(self.lost_quality) and 0 <= self.lost_quality <= 1, "lost_quality", "in [0, 1]"
         )
         check(
-            isinstance(self.num_samples, int) and 64 <= self.num_samples <= 5000,
+            integer(self.num_samples) and 64 <= self.num_samples <= 5000,
             "num_samples",
             "an integer in [64, 5000]",
         )
         check(
-            isinstance(self.circle_points, int)
-            and not isinstance(self.circle_points, bool)
-            and 4 <= self.circle_points <= 64,
+            integer(self.circle_points) and 4 <= self.circle_points <= 64,
             "circle_points",
             "an integer in [4, 64]",
         )
         check(
-            isinstance(self.threads, int)
-            and not isinstance(self.threads, bool)
-            and 0 <= self.threads <= 1024,
+            integer(self.threads) and 0 <= self.threads <= 1024,
             "threads",
             "an integer in [0, 1024] (0: all cores)",
         )
