@@ -40,8 +40,8 @@ import numpy as np
 from handtrack.config import TrackerConfig
 from handtrack.io import read_json
 from handtrack.pipeline import load_feasible_space
-from handtrack.synth import make_sequence
 from handtrack.tracker import Tracker
+from paper_table import rendered_sequence  # this script's folder is on sys.path
 
 SEQUENCES = ["paper", "palm_rotation", "fast_fingers", "fist", "approach_retreat"]
 
@@ -95,11 +95,7 @@ def main() -> None:
     sequences = []
     for seed in args.seeds:
         for name in args.sequences:
-            suffix = "" if seed == 0 else f"_s{seed}"  # as bench/paper_table.py names them
-            seq = args.out / "sequences" / f"{name}_{args.frames}{suffix}"
-            if not (seq / "gt.json").exists():
-                make_sequence(name, seq, n_frames=args.frames, seed=seed)
-            sequences.append((seq, seed))
+            sequences.append((rendered_sequence(args.out, name, args.frames, seed), seed))
     figures = {"sequences": args.sequences, "seeds": args.seeds, "every": args.every}
     print(
         f"{'configuration':24s} {'lag':>3s} {'frames':>6s} {'mean px':>8s} {'median':>7s}"

@@ -39,6 +39,16 @@ METHODS = {
 SEQUENCES = ["paper", "palm_rotation", "fast_fingers", "fist", "approach_retreat"]
 
 
+def rendered_sequence(out: Path, name: str, frames: int, seed: int) -> Path:
+    """out/sequences/NAME_FRAMES[_sSEED], rendered on first use. Seed 0 keeps the folder
+    name of single-seed runs, so their renderings are reused."""
+    suffix = "" if seed == 0 else f"_s{seed}"
+    seq = out / "sequences" / f"{name}_{frames}{suffix}"
+    if not (seq / "gt.json").exists():
+        make_sequence(name, seq, n_frames=frames, seed=seed)
+    return seq
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--frames", type=int, default=150)
@@ -56,11 +66,8 @@ def main() -> None:
     rows = {m: [] for m in args.methods}
     for seed in seeds:
         for name in args.sequences:
-            # Seed 0 keeps the folder name of single-seed runs, so their renderings are reused.
-            suffix = "" if seed == 0 else f"_s{seed}"
-            seq = args.out / "sequences" / f"{name}_{args.frames}{suffix}"
-            if not (seq / "gt.json").exists():
-                make_sequence(name, seq, n_frames=args.frames, seed=seed)
+            seq = rendered_sequence(args.out, name, args.frames, seed)
+            suffix = "" if seed == 0 else f"_s{seed}"  # the result files carry the folder's suffix
             camera = ht.Camera.from_json(seq / "camera.json")
             for method in args.methods:
                 config = TrackerConfig(**{**base, **METHODS[method]})
