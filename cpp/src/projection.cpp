@@ -120,34 +120,23 @@ void convex_hull_sorted(const HullInput& h, const uint8_t* idx, int n, Outline& 
   write_outline(h, hull.data(), std::clamp(k - 1, 0, kMaxOutlineVertices), out);
 }
 
-// Vertices first..first+m-1 in counter-clockwise order (positive area) into
-// ccw[0..m), if they form a strictly convex polygon in either orientation;
-// false otherwise (an edge-on cap, or rounding breaking convexity).
-bool ccw_convex_cycle(const HullInput& h, int first, int m, uint8_t* ccw) {
-  // Every cyclic triple (a, b, c) of consecutive vertices: strictly convex
-  // iff all m crosses are > 0, or all < 0 (a zero or NaN cross fails). The
-  // m - 2 triples that do not wrap are contiguous in the SoA arrays, so the
-  // counting loop is branch-free and vectorises; the two that wrap follow.
-  const double* x = h.x.data() + first;
-  const double* y = h.y.data() + first;
-  int pos = 0, neg = 0;
-  for (int i = 0; i + 2 < m; ++i) {
-    const double t = (x[i + 1] - x[i]) * (y[i + 2] - y[i]) - (y[i + 1] - y[i]) * (x[i + 2] - x[i]);
-    pos += t > 0;
-    neg += t < 0;
-  }
-  for (int i = m - 2; i < m; ++i) {
-    const double t = h.cross(first + i, first + (i + 1 == m ? 0 : i + 1),
-                             first + (i + 2 >= m ? i + 2 - m : i + 2));
-    pos += t > 0;
-    neg += t < 0;
-  }
-  if (pos != m && neg != m) return false;
-  const int sign = pos == m ? 1 : -1;
-  if (sign > 0)
+// Vertices first..first+m-1 (a cap circle's regular m-gon, projected) in
+// counter-clockwise order (positive area) into ccw[0..m). `cos_view` is the
+// cosine between the cap's axis and its viewing ray: a circle wholly in front
+// of the camera projects to an ellipse whose minor/major ratio is ~|cos_view|,
+// so away from edge-on (>= 1e-3) the projected m-gon is strictly convex with a
+// margin far above rounding (crosses ~1e-3 px^2 against ~1e-11 of error),
+// and one cross of three well-spread vertices gives its orientation. Returns
+// false near edge-on, where the caller takes the general hull.
+bool ccw_cap_cycle(const HullInput& h, int first, int m, double cos_view, uint8_t* ccw) {
+  if (!(std::abs(cos_view) >= 1e-3)) return false;
+  const double t = h.cross(first, first + m / 3, first + (2 * m) / 3);
+  if (t > 0)
     for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + i);
-  else
+  else if (t < 0)
     for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + (i == 0 ? 0 : m - i));
+  else
+    return false;
   return true;
 }
 
@@ -162,11 +151,14 @@ bool ccw_convex_cycle(const HullInput& h, int first, int m, uint8_t* ccw) {
 // change at most once per interval (the intervals are shorter than pi), and
 // a change is a bridge edge (an outer tangent). One dot product per edge.
 // Handles overlap and containment (an end-on view: one cap always wins).
-// Returns false when the caps are not strictly convex or the sweep looks
+// Returns false when a cap is near edge-on (see ccw_cap_cycle) or the sweep looks
 // inconsistent (rounding), so the caller falls back to the general hull.
-bool frustum_outline(const HullInput& h, int m, Outline& out) {
+bool frustum_outline(const HullInput& h, int m, const std::array<double, 2>& cos_view,
+                     Outline& out) {
   std::array<uint8_t, kMaxOutlineVertices / 2> P, Q;
-  if (!ccw_convex_cycle(h, 0, m, P.data()) || !ccw_convex_cycle(h, m, m, Q.data())) return false;
+  if (!ccw_cap_cycle(h, 0, m, cos_view[0], P.data()) ||
+      !ccw_cap_cycle(h, m, m, cos_view[1], Q.data()))
+    return false;
   std::array<double, kMaxOutlineVertices / 2> pdx, pdy, qdx, qdy;
   for (int i = 0; i < m; ++i) {
     const int i1 = i + 1 == m ? 0 : i + 1;
@@ -462,9 +454,11 @@ void Projector::compute_outlines(ProjectedHand& out) const {
       if (e1.squaredNorm() < 1e-18) e1 = u.unitOrthogonal();
       e1.normalize();
       const Eigen::Vector3d e2 = u.cross(e1);
+      std::array<double, 2> cos_view;
       for (int cap = 0; cap < 2; ++cap) {
         const Eigen::Vector3d& c = cap ? s.b : s.a;
         const double r = cap ? s.rb : s.ra;
+        cos_view[cap] = u.dot(c) / c.norm();
         const Eigen::Vector3d r1 = r * e1, r2 = r * e2;
         for (int i = 0; i < m; ++i) {
           const Eigen::Vector3d p = c + cos_[i] * r1 + sin_[i] * r2;
@@ -472,7 +466,7 @@ void Projector::compute_outlines(ProjectedHand& out) const {
           add(cap * m + i, p, int8_t(cap));
         }
       }
-      if (z_min >= config_.near_mm && !config_.general_hull && frustum_outline(h, m, o)) {
+      if (z_min >= config_.near_mm && !config_.general_hull && frustum_outline(h, m, cos_view, o)) {
         o.z_min_mm = z_min;
         continue;
       }
