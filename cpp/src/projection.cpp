@@ -501,7 +501,13 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
     const int n = samples_per_solid_[si];
     // Solids that may cover part of this outline: bounding boxes overlap
     // (1 px margin) and some part is nearer than this solid's farthest point.
-    std::array<int, kNumSolids> candidates;
+    // Each candidate with what the per-sample test reads, packed (an Outline is
+    // kilobytes; these few fields sit in one cache line per candidate).
+    struct Candidate {
+      double x_lo, x_hi, y_lo, y_hi;  // bounding box with the 1 px margin
+      int solid;
+    };
+    std::array<Candidate, kNumSolids> candidates;
     int num_candidates = 0;
     if (o.size >= 3) {
       const double z_max = o.z_max_mm;
@@ -512,7 +518,8 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
           continue;
         const bool neighbour = sj == parent[si] || parent[sj] == si;
         if (!neighbour && q.z_min_mm >= z_max - config_.occlusion_tolerance_mm) continue;
-        candidates[num_candidates++] = sj;
+        candidates[num_candidates++] =
+            Candidate{q.x_min - 1, q.x_max + 1, q.y_min - 1, q.y_max + 1, sj};
       }
     }
     if (o.size < 3 || o.perimeter_px <= 0) {
@@ -555,11 +562,10 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
       bool hidden = false;
       const Eigen::Vector3d ray((p.x() - camera_.cx) * inv_fx, (p.y() - camera_.cy) * inv_fy, 1.0);
       for (int c = 0; c < num_candidates && !hidden; ++c) {
-        const int sj = candidates[c];
+        const Candidate& cd = candidates[c];
+        if (p.x() < cd.x_lo || p.x() > cd.x_hi || p.y() < cd.y_lo || p.y() > cd.y_hi) continue;
+        const int sj = cd.solid;
         const Outline& q = out.outlines[sj];
-        if (p.x() < q.x_min - 1 || p.x() > q.x_max + 1 || p.y() < q.y_min - 1 ||
-            p.y() > q.y_max + 1)
-          continue;
         const bool joint_cap = (cap == 0 && sj == parent[si]) || (cap == 1 && sj == child);
         if (joint_cap) {
           hidden = inside(q, p.x(), p.y());
