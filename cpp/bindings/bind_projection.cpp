@@ -33,7 +33,10 @@ void bind_projection(py::module_& m) {
       .def(py::init<>())
       .def_readwrite("num_samples", &ProjectionConfig::num_samples, "K, edge samples per hand")
       .def_readwrite("circle_points", &ProjectionConfig::circle_points,
-                     "points per frustum cap circle")
+                     "points per frustum cap circle (the most, if circle_tolerance_px > 0)")
+      .def_readwrite("circle_tolerance_px", &ProjectionConfig::circle_tolerance_px,
+                     "> 0: per frustum, the fewest points (a multiple of 4) whose cap polygon "
+                     "stays within this many pixels of the circle; 0: always circle_points")
       .def_readwrite("near_mm", &ProjectionConfig::near_mm)
       .def_readwrite("occlusion_tolerance_mm", &ProjectionConfig::occlusion_tolerance_mm)
       .def_readwrite("general_hull", &ProjectionConfig::general_hull,

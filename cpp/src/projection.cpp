@@ -367,6 +367,9 @@ void ProjectionConfig::validate() const {
           std::to_string(num_samples));
   require(circle_points >= 4 && circle_points <= kMaxOutlineVertices / 2, "circle_points",
           "an integer in [4, 64]", std::to_string(circle_points));
+  require(std::isfinite(circle_tolerance_px) && circle_tolerance_px >= 0, "circle_tolerance_px",
+          "a non-negative distance in pixels (0: always circle_points)",
+          std::to_string(circle_tolerance_px));
   require(std::isfinite(near_mm) && near_mm > 0, "near_mm", "a positive distance",
           std::to_string(near_mm));
   require(std::isfinite(occlusion_tolerance_mm) && occlusion_tolerance_mm >= 0,
@@ -396,13 +399,33 @@ Projector::Projector(const HandModel& model, const Camera& camera, const Project
                    [&](int a, int b) { return remainder[a] > remainder[b]; });
   for (int i = 0; given < config_.num_samples; ++i, ++given) ++samples_per_solid_[order[i]];
 
-  const int m = config_.circle_points;
-  cos_.resize(m);
-  sin_.resize(m);
-  for (int i = 0; i < m; ++i) {
-    cos_[i] = std::cos(2 * M_PI * i / m);
-    sin_[i] = std::sin(2 * M_PI * i / m);
+  for (int m = 4; m <= config_.circle_points; ++m) {
+    circle_offset_[m] = int(cos_.size());
+    sagitta_[m] = 1.0 - std::cos(M_PI / m);
+    for (int i = 0; i < m; ++i) {
+      cos_.push_back(std::cos(2 * M_PI * i / m));
+      sin_.push_back(std::sin(2 * M_PI * i / m));
+    }
   }
+}
+
+int Projector::cap_points(const Solid& s) const {
+  const int most = config_.circle_points;
+  const double tol = config_.circle_tolerance_px;
+  if (!(tol > 0)) return most;
+  // A bound on the image radius of the larger-looking cap: the circle lies in
+  // its bounding sphere, whose image is at most f r d / (z (z - r)) across
+  // (d = distance, z = depth of the centre; d / z is the off-axis stretch).
+  // A cap reaching the near plane drops the solid anyway.
+  auto radius_px = [&](const Eigen::Vector3d& c, double r) {
+    const double z = std::max(c.z() - r, config_.near_mm);
+    return r * c.norm() / (z * std::max(c.z(), z));
+  };
+  const double r_px =
+      std::max(camera_.fx, camera_.fy) * std::max(radius_px(s.a, s.ra), radius_px(s.b, s.rb));
+  for (int m = 4; m < most; m += 4)
+    if (r_px * sagitta_[m] <= tol) return m;
+  return most;
 }
 
 void Projector::project(const double* state, ProjectedHand& out) const {
@@ -421,7 +444,6 @@ void Projector::compute_outlines(ProjectedHand& out) const {
   HullInput h;
   std::array<std::array<uint8_t, kMaxOutlineVertices / 2>, 2> caps;
   std::array<uint8_t, kMaxOutlineVertices> order;
-  const int m = config_.circle_points;
   const double fx = camera_.fx, fy = camera_.fy, cx = camera_.cx, cy = camera_.cy;
   auto add = [&](int i, const Eigen::Vector3d& p, int8_t cap) {
     const double iz = 1.0 / p.z();
@@ -454,6 +476,9 @@ void Projector::compute_outlines(ProjectedHand& out) const {
       if (e1.squaredNorm() < 1e-18) e1 = u.unitOrthogonal();
       e1.normalize();
       const Eigen::Vector3d e2 = u.cross(e1);
+      const int m = cap_points(s);
+      const double* cos_m = cos_.data() + circle_offset_[m];
+      const double* sin_m = sin_.data() + circle_offset_[m];
       std::array<double, 2> cos_view;
       for (int cap = 0; cap < 2; ++cap) {
         const Eigen::Vector3d& c = cap ? s.b : s.a;
@@ -461,7 +486,7 @@ void Projector::compute_outlines(ProjectedHand& out) const {
         cos_view[cap] = u.dot(c) / c.norm();
         const Eigen::Vector3d r1 = r * e1, r2 = r * e2;
         for (int i = 0; i < m; ++i) {
-          const Eigen::Vector3d p = c + cos_[i] * r1 + sin_[i] * r2;
+          const Eigen::Vector3d p = c + cos_m[i] * r1 + sin_m[i] * r2;
           z_min = std::min(z_min, p.z());
           add(cap * m + i, p, int8_t(cap));
         }

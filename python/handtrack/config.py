@@ -68,7 +68,8 @@ class TrackerConfig:
     condensation_finger_deg: float = 4.0
     # --- observation model ---
     num_samples: int = 200  # K edge samples
-    circle_points: int = 16  # each cap circle projected as this polygon (4..64)
+    circle_points: int = 16  # each cap circle projected as this polygon (4..64); the most
+    circle_tolerance_px: float = 0.25  # > 0: fewer points where the polygon stays this close
     foreground: str = "skin"  # "skin" (learned from frame 0) or "mog2"
     foreground_roi_margin_px: float = (
         30.0  # foreground kept this close to the last estimate (0: all)
@@ -195,6 +196,11 @@ class TrackerConfig:
             "an integer in [4, 64]",
         )
         check(
+            number(self.circle_tolerance_px) and 0 <= self.circle_tolerance_px <= 100,
+            "circle_tolerance_px",
+            "a number of pixels in [0, 100] (0: always circle_points)",
+        )
+        check(
             integer(self.threads) and 0 <= self.threads <= 1024,
             "threads",
             "an integer in [0, 1024] (0: all cores)",
@@ -229,6 +235,7 @@ class TrackerConfig:
         p = _core.ProjectionConfig()
         p.num_samples = self.num_samples
         p.circle_points = self.circle_points
+        p.circle_tolerance_px = float(self.circle_tolerance_px)
         return p
 
     @classmethod

@@ -366,6 +366,7 @@ def test_cli_init_keypoints_outside_the_image(seq, tmp_path):
         ({"num_samples": 10}, "num_samples"),
         ({"circle_points": 3}, "circle_points"),
         ({"circle_points": 8.0}, "circle_points"),
+        ({"circle_tolerance_px": -0.5}, "circle_tolerance_px"),
         ({"lost_quality": 2}, "lost_quality"),
         ({"method": "magic"}, "method"),
         ({"likelihood": {"sigma_e_px": -1}}, "sigma_e_px"),

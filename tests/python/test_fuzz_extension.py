@@ -256,6 +256,7 @@ def test_camera(params, points):
     st.integers(-10, 100),
     WILD_FLOATS,
     WILD_FLOATS,
+    WILD_FLOATS,
     argument(states()),
     st.one_of(
         st.none(),
@@ -266,11 +267,12 @@ def test_camera(params, points):
         st.lists(st.integers(-5, 50), max_size=6),
     ),
 )
-def test_projector(num_samples, circle_points, near, tol, x, roi):
+def test_projector(num_samples, circle_points, circle_tol, near, tol, x, roi):
     cfg = _core.ProjectionConfig()
     for name, v in (
         ("num_samples", num_samples),
         ("circle_points", circle_points),
+        ("circle_tolerance_px", circle_tol),
         ("near_mm", near),
         ("occlusion_tolerance_mm", tol),
     ):

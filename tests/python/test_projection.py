@@ -101,6 +101,32 @@ def test_general_hull_switch_gives_the_same_projection(projector, poses):
         np.testing.assert_array_equal(projector.silhouette(x), general.silhouette(x))
 
 
+@pytest.mark.parametrize("tol", [0.25, 0.5, 1.0])
+def test_adaptive_cap_polygons_stay_within_the_tolerance(tol, poses):
+    """circle_tolerance_px: every frustum outline keeps within tol px of the same
+    outline with 64-gon caps (distances by OpenCV's pointPolygonTest), and uses
+    fewer points where the fingers look small."""
+    dense_cfg = ht.ProjectionConfig()
+    dense_cfg.circle_points = 64
+    dense = ht.Projector(ht.HandModel(), CAM, dense_cfg)
+    cfg = ht.ProjectionConfig()
+    cfg.circle_points = 64
+    cfg.circle_tolerance_px = tol
+    adaptive = ht.Projector(ht.HandModel(), CAM, cfg)
+    worst, sizes = 0.0, []
+    for x in poses:
+        for si, (p, q) in enumerate(zip(adaptive.outlines(x), dense.outlines(x))):
+            if si == 0 or len(q) == 0:  # the palm slab has no circles
+                continue
+            contour = p.astype(np.float32).reshape(-1, 1, 2)
+            d = [abs(cv2.pointPolygonTest(contour, (float(u), float(v)), True)) for u, v in q]
+            worst = max(worst, max(d))
+            sizes.append(len(p))
+    print(f"tol {tol}: worst {worst:.3f} px, outline vertices {np.mean(sizes):.1f} (dense 66)")
+    assert worst <= tol
+    assert np.mean(sizes) < 40
+
+
 def test_finger_in_front_of_palm_hides_palm_samples():
     # Palm towards the camera (hand frame +z = palmar points at the camera),
     # fingers up, index finger flexed 90 degrees at the MCP and PIP: it lies

@@ -109,14 +109,16 @@ def test_tracker_likelihood_defaults_survive_a_partial_likelihood_config(tmp_pat
 
 
 def test_circle_points_reach_the_tracker_projector(sequence, feasible):
-    """circle_points sets the polygon each cap circle is projected as: a finger's
-    outline has 2 m vertices at most, and more than m when seen from the side."""
+    """circle_points sets the polygon each cap circle is projected as (with the
+    adaptive tolerance off): a finger's outline has 2 m vertices at most, and more
+    than m when seen from the side; circle_tolerance_px reaches the projector too."""
     from handtrack.tracker import Tracker
 
     cam = ht.Camera.from_json(sequence / "camera.json")
     for m in (8, 16):
-        config = TrackerConfig(circle_points=m)
+        config = TrackerConfig(circle_points=m, circle_tolerance_px=0)
         assert config.projection_config().circle_points == m
+        assert TrackerConfig(circle_tolerance_px=0.5).projection_config().circle_tolerance_px == 0.5
         tracker = Tracker(ht.HandModel(), cam, config, feasible, seed=0)
         state = np.zeros(26)
         state[5] = 400.0  # 40 cm in front of the camera, fingers straight

@@ -23,8 +23,15 @@
 namespace handtrack {
 
 struct ProjectionConfig {
-  int num_samples = 200;                // K: edge samples over the whole hand
-  int circle_points = 16;               // points per cap circle (4..64)
+  int num_samples = 200;   // K: edge samples over the whole hand
+  int circle_points = 16;  // points per cap circle (4..64); the most, if adaptive
+  // Adaptive cap polygons: > 0 gives each frustum the fewest points (a
+  // multiple of 4, at most circle_points) whose polygon stays within this
+  // distance of its cap circles in the image (the sagitta r_px (1 - cos(pi/m))
+  // of the nearer, larger cap). 0: every cap has circle_points points.
+  // 0.25 px: 12-gons for most fingers at 320x240, the 16-gon's one-step
+  // accuracy (BENCHMARKS.md), 7 % fewer instructions per evaluation.
+  double circle_tolerance_px = 0.25;
   double near_mm = 10.0;                // solids with any point closer than this are dropped
   double occlusion_tolerance_mm = 0.5;  // a solid must be this much nearer to hide a sample
   // Frustum outlines by the general convex hull of the 2m cap points (sort +
@@ -93,7 +100,12 @@ class Projector {
   Camera camera_;
   ProjectionConfig config_;
   std::array<int, kNumSolids> samples_per_solid_{};
+  // cos/sin of 2 pi i / m for every m in [4, circle_points], m's table at
+  // offset circle_offset_[m]; sagitta_[m] = 1 - cos(pi / m).
   std::vector<double> cos_, sin_;
+  std::array<int, kMaxOutlineVertices / 2 + 1> circle_offset_{};
+  std::array<double, kMaxOutlineVertices / 2 + 1> sagitta_{};
+  int cap_points(const Solid& s) const;
 };
 
 }  // namespace handtrack
