@@ -52,6 +52,18 @@ class TrackerConfig:
     use_feasible_space: bool = True  # False: the "without Psi" ablation (NM^c over theta)
     two_stage: bool = True  # False: the "NM^c only" ablation (continuous search from Psi starts)
     estimate: str = "best"  # "best" particle or weighted "mean" (rotations averaged properly)
+    # Beyond the paper: joint refinement. After the alternation, the best
+    # ``refine_particles`` particles each get one continuous NM over all 26 DOF at once
+    # (a randomly rotated simplex with these steps, at most ``max_iter_refine``
+    # iterations), kept where it scores better. The alternation holds g or theta fixed
+    # and cannot follow a valley that couples them (depth against finger flexion, say).
+    # 0 = off, the paper's tracker.
+    refine_particles: int = 0
+    max_iter_refine: int = 100
+    refine_step_rot_deg: float = 2.0
+    refine_step_trans_mm: float = 3.0
+    refine_step_depth_mm: float = 8.0
+    refine_step_finger_deg: float = 4.0
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
     # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
     # in the paper (which favours poses that show more outline).
@@ -127,6 +139,7 @@ class TrackerConfig:
             "max_iter_discrete",
             "max_iter_continuous",
             "max_iter_global",
+            "max_iter_refine",
             "condensation_particles",
         ):
             v = getattr(self, name)
@@ -136,11 +149,20 @@ class TrackerConfig:
                 "a positive integer",
             )
         check(self.finger_neighbours >= 20, "finger_neighbours", "at least 20")
+        check(
+            integer(self.refine_particles) and 0 <= self.refine_particles <= self.finger_simplices,
+            "refine_particles",
+            "an integer in [0, finger_simplices] (0: no joint refinement)",
+        )
         for name in (
             "alternation_tol_mm",
             "global_step_rot_deg",
             "global_step_trans_mm",
             "global_step_depth_mm",
+            "refine_step_rot_deg",
+            "refine_step_trans_mm",
+            "refine_step_depth_mm",
+            "refine_step_finger_deg",
             "finger_step_scale",
             "finger_min_step_deg",
             "eps_discrete",

@@ -12,7 +12,9 @@ One frame:
      directions of Psi around theta (the importance function); two-stage
      NM^d -> NM^c over theta with g fixed (Eq. 2);
   3. repeat 1-2 until the estimate moves less than ``alternation_tol_mm``;
-  new particles = Eq. 4 centroids; weight = p(z|x) if converged, else 0.
+  new particles = Eq. 4 centroids; weight = p(z|x) if converged, else 0;
+  4. beyond the paper, off by default (``refine_particles``): continuous NM over
+     all 26 DOF from the best particles, kept where it scores better.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from .resampling import normalised_weights, systematic_resample
 
 GLOBAL = list(range(6))
 FINGERS = list(range(6, 26))
+ALL = list(range(26))
 
 
 @dataclass
@@ -266,19 +269,33 @@ class Tracker:
         return systematic_resample(w, self.rng, n)
 
     def _global_simplices(self, starts: np.ndarray) -> np.ndarray:
-        """(M, 26) -> (M, 7, 6): a randomly rotated right-angled simplex per start
-        ("stochastic" NM over g, Sec. 5), scaled per DOF."""
+        """(M, 26) -> (M, 7, 6): the "stochastic" NM's simplices over g (Sec. 5)."""
         c = self.config
         steps = np.radians([c.global_step_rot_deg] * 3).tolist() + [
             c.global_step_trans_mm,
             c.global_step_trans_mm,
             c.global_step_depth_mm,
         ]
-        steps = np.asarray(steps)
-        m = len(starts)
-        q, r = np.linalg.qr(self.rng.standard_normal((m, 6, 6)))
+        return self._random_simplices(starts[:, GLOBAL], np.asarray(steps))
+
+    def _refine_simplices(self, starts: np.ndarray) -> np.ndarray:
+        """(M, 26) -> (M, 27, 26): simplices of the joint refinement over all DOF."""
+        c = self.config
+        steps = np.radians([c.refine_step_rot_deg] * 3).tolist() + [
+            c.refine_step_trans_mm,
+            c.refine_step_trans_mm,
+            c.refine_step_depth_mm,
+        ]
+        steps += np.radians([c.refine_step_finger_deg] * 20).tolist()
+        return np.clip(self._random_simplices(starts, np.asarray(steps)), DOF_LOWER, DOF_UPPER)
+
+    def _random_simplices(self, starts: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """(M, n) starts -> (M, n + 1, n): a randomly rotated right-angled simplex around
+        each start, edge i scaled by steps[i] along the rotated axes."""
+        m, n = starts.shape
+        q, r = np.linalg.qr(self.rng.standard_normal((m, n, n)))
         q *= np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]  # uniform random rotations
-        simplices = np.repeat(starts[:, None, :6], 7, axis=1)
+        simplices = np.repeat(starts[:, None, :], n + 1, axis=1)
         simplices[:, 1:, :] += np.transpose(q, (0, 2, 1)) * steps
         return simplices
 
@@ -344,7 +361,7 @@ class Tracker:
             near = np.argpartition(d, k - 1, axis=1)[:, :k]
         return near[inverse.reshape(-1)]
 
-    def _run(self, obs, starts, simplices, free, two_stage):
+    def _run(self, obs, starts, simplices, free, two_stage, eps, max_iter):
         c = self.config
         return _core.run_stage(
             self.evaluator,
@@ -355,9 +372,9 @@ class Tracker:
             two_stage=two_stage,
             feasible=self.feasible if two_stage else None,
             eps_discrete=c.eps_discrete,
-            eps_continuous=c.eps_continuous if free == FINGERS else c.eps_global,
+            eps_continuous=eps,
             max_iter_discrete=c.max_iter_discrete,
-            max_iter_continuous=c.max_iter_continuous if free == FINGERS else c.max_iter_global,
+            max_iter_continuous=max_iter,
             adaptive=c.adaptive_coefficients,
             num_threads=c.threads,
             hidden=c.hidden_samples,
@@ -373,7 +390,15 @@ class Tracker:
         for _ in range(c.max_alternations):
             # Global motion: continuous stochastic NM over g, theta fixed.
             starts = particles[self._draw(c.global_simplices, log_w)]
-            g = self._run(obs, starts, self._global_simplices(starts), GLOBAL, False)
+            g = self._run(
+                obs,
+                starts,
+                self._global_simplices(starts),
+                GLOBAL,
+                False,
+                c.eps_global,
+                c.max_iter_global,
+            )
             nfev += int(g["nfev"].sum())
             g_logw = np.where(g["converged"], g["log_likelihood"], -np.inf)
             if not np.isfinite(g_logw).any():
@@ -382,7 +407,15 @@ class Tracker:
             starts = particles[self._draw(c.finger_simplices, log_w)].copy()
             starts[:, :6] = g["state"][self._draw(c.finger_simplices, g_logw), :6]
             two_stage = c.two_stage and c.use_feasible_space
-            f = self._run(obs, starts, self._finger_simplices(starts), FINGERS, two_stage)
+            f = self._run(
+                obs,
+                starts,
+                self._finger_simplices(starts),
+                FINGERS,
+                two_stage,
+                c.eps_continuous,
+                c.max_iter_continuous,
+            )
             nfev += int(f["nfev"].sum())
             # Sec. 4: new particle = Eq. 4 centroid; weight p(z|x) if converged, else 0.
             particles = f["state"]
@@ -397,8 +430,25 @@ class Tracker:
             ):
                 break
             previous = kp
+        if c.refine_particles > 0:
+            nfev += self._refine(obs, particles, log_w)
         self.particles, self.log_weights = particles, log_w
         return nfev
+
+    def _refine(self, obs, particles: np.ndarray, log_w: np.ndarray) -> int:
+        """Joint refinement (beyond the paper, ``refine_particles``): one continuous NM
+        over all 26 DOF from each of the best particles; a particle takes the result
+        only where it scores better. Updates ``particles`` and ``log_w`` in place."""
+        c = self.config
+        best = np.argsort(-log_w, kind="stable")[: c.refine_particles]
+        starts = particles[best]
+        r = self._run(
+            obs, starts, self._refine_simplices(starts), ALL, False, c.eps_global, c.max_iter_refine
+        )
+        better = r["log_likelihood"] > log_w[best]
+        particles[best[better]] = r["state"][better]
+        log_w[best[better]] = r["log_likelihood"][better]
+        return int(r["nfev"].sum())
 
     def _condensation(self, obs) -> int:
         """CONDENSATION (Isard & Blake): resample, predict with noise, weight."""

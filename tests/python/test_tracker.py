@@ -194,6 +194,56 @@ def test_quality_flags_a_model_moved_off_the_hand(sequence, feasible):
     assert q[0] > 0.5 > q[1] and q[0] - q[1] > 0.2, q
 
 
+def test_joint_refinement_improves_only_the_best_particles(sequence, feasible):
+    """refine_particles: the best particles, moved off the true pose in depth and in the
+    fingers together (the coupling the alternation cannot follow), score clearly better
+    after the 26-DOF refinement (by ~60 log units here); the others are untouched, and
+    each new weight is the tracking log-likelihood of the new state. (Whether it tracks
+    better is a benchmark question: BENCHMARKS.md, "Joint refinement".)"""
+    import cv2
+    from handtrack import _core
+    from handtrack.io import read_json
+    from handtrack.tracker import Tracker
+
+    cam = ht.Camera.from_json(sequence / "camera.json")
+    gt = read_json(sequence / "gt.json", "gt.json")
+    model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
+    frames = sorted((sequence / "frames").iterdir())
+    config = TrackerConfig(**{**FAST, "refine_particles": 2, "max_iter_refine": 150})
+    tracker = Tracker(model, cam, config, feasible, seed=0)
+    tracker.initialise(cv2.imread(str(frames[0])), np.asarray(gt["frames"][0]["state"]))
+    obs = tracker.observe(cv2.imread(str(frames[4])))
+    truth = np.clip(np.asarray(gt["frames"][4]["state"]), ht.DOF_LOWER, ht.DOF_UPPER)
+    rng = np.random.default_rng(0)
+    particles = np.repeat(truth[None], 5, axis=0)
+    particles[:, 5] += 15.0  # 15 mm too far
+    particles[:, 6:] += np.radians(8.0) * rng.standard_normal((5, 20))
+    particles = np.clip(particles, ht.DOF_LOWER, ht.DOF_UPPER)
+    log_w = np.asarray(_core.tracking_log_likelihood(tracker.evaluator, obs, particles))
+    before_p, before_w = particles.copy(), log_w.copy()
+    best = np.argsort(-log_w)[:2]
+    nfev = tracker._refine(obs, particles, log_w)
+    assert nfev > 2 * 27
+    rest = np.setdiff1d(np.arange(5), best)
+    assert np.array_equal(particles[rest], before_p[rest])
+    assert np.array_equal(log_w[rest], before_w[rest])
+    assert np.all(log_w[best] > before_w[best] + 20.0), (before_w[best], log_w[best])
+    np.testing.assert_allclose(
+        log_w[best], _core.tracking_log_likelihood(tracker.evaluator, obs, particles[best])
+    )
+
+
+def test_refine_particles_is_validated():
+    with pytest.raises(ValueError, match="refine_particles"):
+        TrackerConfig(finger_simplices=4, refine_particles=5)
+    with pytest.raises(ValueError, match="refine_particles"):
+        TrackerConfig(refine_particles=-1)
+    with pytest.raises(ValueError, match="max_iter_refine"):
+        TrackerConfig(max_iter_refine=0)
+    with pytest.raises(ValueError, match="refine_step_depth_mm"):
+        TrackerConfig(refine_step_depth_mm=0.0)
+
+
 def test_step_holds_blas_to_one_thread_and_restores_it(sequence, feasible, monkeypatch):
     """Inside a tracker step numpy's BLAS runs on one thread (its spinning workers
     would compete with the search stages' OpenMP threads); the caller's setting is
