@@ -10,9 +10,10 @@ rendered once natively and cached (--cache); the run under valgrind loads it.
         .venv/bin/python bench/likelihood_callgrind.py --cache /tmp/scene.npz
     callgrind_annotate /tmp/cg.out | head -40     # total Ir / --states = instr/eval
 
---circle-points M projects every cap circle as an M-gon (default 16);
---circle-tolerance T makes that the most, each frustum taking the fewest
-points that keep its cap polygons within T px of the circles.
+--circle-points M caps the points per cap circle (default 16);
+--circle-tolerance T: each frustum takes the fewest points that keep its cap
+polygons within T px of the circles (default 0.25, the config's; 0: always
+M points).
 --general-hull evaluates with ProjectionConfig.general_hull (the sort +
 monotone-chain outline for frustums) for a before/after in the same tree.
 """
@@ -44,8 +45,8 @@ def main() -> None:
     parser.add_argument(
         "--circle-tolerance",
         type=float,
-        default=0.0,
-        help="ProjectionConfig.circle_tolerance_px (0: always --circle-points)",
+        default=None,
+        help="ProjectionConfig.circle_tolerance_px (default: the config's, 0.25; 0: always M)",
     )
     args = parser.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
@@ -60,7 +61,8 @@ def main() -> None:
     pc.num_samples = args.K
     pc.general_hull = args.general_hull
     pc.circle_points = args.circle_points
-    pc.circle_tolerance_px = args.circle_tolerance
+    if args.circle_tolerance is not None:
+        pc.circle_tolerance_px = args.circle_tolerance
     proj = ht.Projector(model, bench.synth.make_camera(size), pc)
     skin = ht.SkinModel()
     skin.learn(img, mask)
