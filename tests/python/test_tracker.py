@@ -79,6 +79,11 @@ def test_resampling_is_proportional_and_guarded():
         normalised_weights(np.array([0.0, -np.inf, np.log(3)])), [0.25, 0.0, 0.75]
     )
     np.testing.assert_allclose(normalised_weights(np.full(3, -np.inf)), 1 / 3)
+    # weight_temperature T: weights p^(1/T), so T = 2 takes square roots of the odds
+    s3 = np.sqrt(3.0)
+    np.testing.assert_allclose(
+        normalised_weights(np.array([0.0, np.log(3)]), 2.0), [1 / (1 + s3), s3 / (1 + s3)]
+    )
     assert effective_sample_size(np.ones(10)) == pytest.approx(10)
     with pytest.raises(ValueError, match="weights"):
         systematic_resample(np.array([-1.0, 2.0]), rng)
