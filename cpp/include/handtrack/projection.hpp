@@ -6,9 +6,10 @@
 // perspective projection maps the hull of points in front of the camera to
 // the hull of their images, so the exact outline of a solid is the 2-D
 // convex hull of its projected cap circles (or slab corners). Sampling each
-// cap circle at `circle_points` points makes the polygon exact at those
-// points; the lateral tangent points are sampled exactly (the circle basis
-// is aligned with the viewing ray).
+// cap circle at m points (`circle_points`, or fewer within
+// `circle_tolerance_px`) makes the polygon exact at those points; the lateral
+// tangent points are sampled exactly (the circle basis is aligned with the
+// viewing ray).
 #pragma once
 
 #include <Eigen/Core>
@@ -30,7 +31,7 @@ struct ProjectionConfig {
   // distance of its cap circles in the image (the sagitta r_px (1 - cos(pi/m))
   // of the nearer, larger cap). 0: every cap has circle_points points.
   // 0.25 px: 12-gons for most fingers at 320x240, the 16-gon's one-step
-  // accuracy (BENCHMARKS.md), 7 % fewer instructions per evaluation.
+  // accuracy (BENCHMARKS.md), 6 % fewer instructions per evaluation.
   double circle_tolerance_px = 0.25;
   double near_mm = 10.0;                // solids with any point closer than this are dropped
   double occlusion_tolerance_mm = 0.5;  // a solid must be this much nearer to hide a sample
