@@ -46,7 +46,9 @@ class TrackerConfig:
     max_iter_continuous: int = 60
     max_iter_global: int = 60
     adaptive_coefficients: bool = True  # Gao & Han's NM coefficients for high dimension
-    weight_temperature: float = 1.0  # particle weights are p(z|x)^(1/T)
+    # Particle weights p(z|x)^(1/T). 1 is the paper; configs/fast.json and realtime.json
+    # use 30, which keeps several hypotheses alive (BENCHMARKS.md, session 10).
+    weight_temperature: float = 1.0
     predict_velocity: bool = False  # damped constant-velocity prediction of g (beyond the paper)
     velocity_damping: float = 0.7
     use_feasible_space: bool = True  # False: the "without Psi" ablation (NM^c over theta)
