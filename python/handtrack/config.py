@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from . import _core
 
 # Where the tracker departs from LikelihoodConfig's defaults (the paper's Sec. 5 terms).
@@ -14,6 +16,16 @@ from . import _core
 # on the paper table (BENCHMARKS.md: seven sequence runs, 6.18 px and 17.1 % lost frames
 # against 7.13 px and 23.7 % ungated; single runs swing either way).
 TRACKER_LIKELIHOOD_DEFAULTS = {"orientation_gating": True}
+
+
+def dof_scales(rot_deg, trans_mm, depth_mm, finger_deg=None) -> np.ndarray:
+    """A per-DOF scale in state units (rad, mm), from degrees and millimetres: the three
+    rotation components, x and y translation, depth, then (unless finger_deg is None)
+    the 20 finger angles. Simplex steps, noise and prior widths are all of this form."""
+    scales = [np.radians(rot_deg)] * 3 + [trans_mm, trans_mm, depth_mm]
+    if finger_deg is not None:
+        scales += [np.radians(finger_deg)] * 20
+    return np.array(scales, dtype=float)
 
 
 @dataclass
@@ -245,14 +257,10 @@ class TrackerConfig:
 
     def prior_sigma(self):
         """(26,) temporal prior std (rad, mm; 0 = none), or None when every group is off."""
-        import numpy as np
-
         if not (self.prior_rot_deg or self.prior_trans_mm or self.prior_finger_deg):
             return None
-        return np.array(
-            [np.radians(self.prior_rot_deg)] * 3
-            + [self.prior_trans_mm] * 3
-            + [np.radians(self.prior_finger_deg)] * 20
+        return dof_scales(
+            self.prior_rot_deg, self.prior_trans_mm, self.prior_trans_mm, self.prior_finger_deg
         )
 
     def projection_config(self) -> _core.ProjectionConfig:

@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 from threadpoolctl import ThreadpoolController
 
 from . import _core
-from .config import TrackerConfig
+from .config import TrackerConfig, dof_scales
 from .model import DOF_LOWER, DOF_UPPER, Camera, HandModel
 from .resampling import normalised_weights, systematic_resample
 
@@ -271,23 +271,19 @@ class Tracker:
     def _global_simplices(self, starts: np.ndarray) -> np.ndarray:
         """(M, 26) -> (M, 7, 6): the "stochastic" NM's simplices over g (Sec. 5)."""
         c = self.config
-        steps = np.radians([c.global_step_rot_deg] * 3).tolist() + [
-            c.global_step_trans_mm,
-            c.global_step_trans_mm,
-            c.global_step_depth_mm,
-        ]
-        return self._random_simplices(starts[:, GLOBAL], np.asarray(steps))
+        steps = dof_scales(c.global_step_rot_deg, c.global_step_trans_mm, c.global_step_depth_mm)
+        return self._random_simplices(starts[:, GLOBAL], steps)
 
     def _refine_simplices(self, starts: np.ndarray) -> np.ndarray:
         """(M, 26) -> (M, 27, 26): simplices of the joint refinement over all DOF."""
         c = self.config
-        steps = np.radians([c.refine_step_rot_deg] * 3).tolist() + [
-            c.refine_step_trans_mm,
+        steps = dof_scales(
+            c.refine_step_rot_deg,
             c.refine_step_trans_mm,
             c.refine_step_depth_mm,
-        ]
-        steps += np.radians([c.refine_step_finger_deg] * 20).tolist()
-        return np.clip(self._random_simplices(starts, np.asarray(steps)), DOF_LOWER, DOF_UPPER)
+            c.refine_step_finger_deg,
+        )
+        return np.clip(self._random_simplices(starts, steps), DOF_LOWER, DOF_UPPER)
 
     def _random_simplices(self, starts: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """(M, n) starts -> (M, n + 1, n): a randomly rotated right-angled simplex around
@@ -456,10 +452,11 @@ class Tracker:
         n = c.condensation_particles
         idx = self._draw(n, self.log_weights)
         x = self.particles[idx].copy()
-        sigma = np.array(
-            [np.radians(c.condensation_rot_deg)] * 3
-            + [c.condensation_trans_mm, c.condensation_trans_mm, c.condensation_depth_mm]
-            + [np.radians(c.condensation_finger_deg)] * 20
+        sigma = dof_scales(
+            c.condensation_rot_deg,
+            c.condensation_trans_mm,
+            c.condensation_depth_mm,
+            c.condensation_finger_deg,
         )
         x += self.rng.standard_normal(x.shape) * sigma
         x = np.clip(x, DOF_LOWER, DOF_UPPER)
