@@ -58,9 +58,12 @@ class TrackerConfig:
     max_iter_continuous: int = 60
     max_iter_global: int = 60
     adaptive_coefficients: bool = True  # Gao & Han's NM coefficients for high dimension
-    # Particle weights p(z|x)^(1/T). 1 is the paper; configs/fast.json and realtime.json
-    # use 30, which keeps several hypotheses alive (BENCHMARKS.md, session 10).
-    weight_temperature: float = 1.0
+    # Particle weights p(z|x)^(1/T); T = 1 is the paper's p(z|x). With T = 1 a frame's
+    # particles differ by tens to hundreds of log units, one takes all the weight and the
+    # next frame restarts every simplex from it; T = 30 keeps several hypotheses alive
+    # (15 tracks at the paper's search budget: 4.20 px / 4.8 % lost against 5.11 / 9.9 % at T = 1;
+    # BENCHMARKS.md, session 11).
+    weight_temperature: float = 30.0
     predict_velocity: bool = False  # damped constant-velocity prediction of g (beyond the paper)
     velocity_damping: float = 0.7
     use_feasible_space: bool = True  # False: the "without Psi" ablation (NM^c over theta)

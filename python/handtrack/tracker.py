@@ -8,11 +8,13 @@ One frame:
      a random simplex over g (6-D); continuous NM over g with theta fixed;
   2. finger stage: draw ``finger_simplices`` particles, each taking a global
      pose from the global stage's results (by their weights) and its theta
-     from the particle set; the initial simplex follows the local principal
-     directions of Psi around theta (the importance function); two-stage
-     NM^d -> NM^c over theta with g fixed (Eq. 2);
+     from the particle set; the initial simplex (the importance function) is
+     made of samples of Psi near theta, or follows Psi's local principal
+     directions there; two-stage NM^d -> NM^c over theta with g fixed (Eq. 2);
   3. repeat 1-2 until the estimate moves less than ``alternation_tol_mm``;
   new particles = Eq. 4 centroids; weight = p(z|x) if converged, else 0;
+  particles are drawn in proportion to weight^(1/T) (``weight_temperature``,
+  30 by default; T = 1 is the paper);
   4. beyond the paper, off by default (``refine_particles``): continuous NM over
      all 26 DOF from the best particles, kept where it scores better.
 """
