@@ -329,9 +329,10 @@ def test_mcnm_tracks_a_rendered_sequence(sequence, tmp_path, feasible):
         out, sequence / "gt.json", ht.Camera.from_json(sequence / "camera.json")
     )
     print(stats)
-    # Over tracker seeds 0-5 this light search gives 2.3-2.6 px on the sequence with
-    # finger motion from the real glove recordings, 2.5-3.8 px with the synthetic
-    # motion used where ../shared/data is absent (a lost track: > 10 px).
+    # Over tracker seeds 0-5 this light search (tempered weights, the default) gives
+    # 2.5-2.8 px on the sequence with finger motion from the real glove recordings,
+    # 2.7-3.6 px with the synthetic motion used where ../shared/data is absent (a lost
+    # track: > 10 px).
     assert stats["mean_px"] < 4.5 and stats["lost_frames"] == 0
     for f in doc["frames"]:
         assert 0 <= f["quality"] <= 1 and f["lost"] is False
