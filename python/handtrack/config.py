@@ -73,14 +73,17 @@ class TrackerConfig:
     # ``refine_particles`` particles each get one continuous NM over all 26 DOF at once
     # (a randomly rotated simplex with these steps, at most ``max_iter_refine``
     # iterations), kept where it scores better. The alternation holds g or theta fixed
-    # and cannot follow a valley that couples them (depth against finger flexion, say).
-    # 0 = off, the paper's tracker.
+    # and cannot leave an optimum where rotation, depth and finger errors compensate
+    # each other in the image. The steps are wide on purpose: small ones (2 deg, 3 mm,
+    # 8 mm, 4 deg) polish the particle in its own basin and tracked worse; these are the
+    # best of four sizes (fast.json + 2 refined particles, 15 tracks: 5.48 -> 4.49 px;
+    # BENCHMARKS.md, session 12). 0 = off, the paper's tracker (configs/*.json turn it on).
     refine_particles: int = 0
-    max_iter_refine: int = 100
-    refine_step_rot_deg: float = 2.0
-    refine_step_trans_mm: float = 3.0
-    refine_step_depth_mm: float = 8.0
-    refine_step_finger_deg: float = 4.0
+    max_iter_refine: int = 150
+    refine_step_rot_deg: float = 15.0
+    refine_step_trans_mm: float = 15.0
+    refine_step_depth_mm: float = 40.0
+    refine_step_finger_deg: float = 20.0
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
     # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
     # in the paper (which favours poses that show more outline).

@@ -202,9 +202,10 @@ def test_quality_flags_a_model_moved_off_the_hand(sequence, feasible):
 def test_joint_refinement_improves_only_the_best_particles(sequence, feasible):
     """refine_particles: the best particles, moved off the true pose in depth and in the
     fingers together (the coupling the alternation cannot follow), score clearly better
-    after the 26-DOF refinement (by ~60 log units here); the others are untouched, and
-    each new weight is the tracking log-likelihood of the new state. (Whether it tracks
-    better is a benchmark question: BENCHMARKS.md, "Joint refinement".)"""
+    after the 26-DOF refinement (by 59 and 104 log units here with the default wide
+    steps; 52 and 65 with session 10's small ones); the others are untouched, and each
+    new weight is the tracking log-likelihood of the new state. (Whether it tracks better
+    is a benchmark question: BENCHMARKS.md, "Session 12".)"""
     import cv2
     from handtrack import _core
     from handtrack.io import read_json
@@ -214,7 +215,7 @@ def test_joint_refinement_improves_only_the_best_particles(sequence, feasible):
     gt = read_json(sequence / "gt.json", "gt.json")
     model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
     frames = sorted((sequence / "frames").iterdir())
-    config = TrackerConfig(**{**FAST, "refine_particles": 2, "max_iter_refine": 150})
+    config = TrackerConfig(**{**FAST, "refine_particles": 2})
     tracker = Tracker(model, cam, config, feasible, seed=0)
     tracker.initialise(cv2.imread(str(frames[0])), np.asarray(gt["frames"][0]["state"]))
     obs = tracker.observe(cv2.imread(str(frames[4])))
