@@ -5,9 +5,10 @@ rendered it, so no calibration error enters):
 
 - **floor**: a long joint Nelder-Mead over all 26 DOF started *at the ground
   truth of frame t* (3 rounds of 8 randomly rotated simplices, at most 400
-  iterations each, every round restarted from the best so far). Its end
-  point is the likelihood's optimum in the truth's basin; its 2-D keypoint
-  error is what no search could beat on that frame.
+  iterations each, steps of 2 deg, 3 mm, 8 mm in depth and 4 deg, every round
+  restarted from the best so far). Its end point is the likelihood's optimum
+  in the truth's basin; its 2-D keypoint error is what no search could beat
+  on that frame.
 - **step**: one tracker step of the configuration from the ground truth of
   frame t - 1, as `bench/one_step.py --lag 1` makes it.
 - **gap**: log p(z | floor) - log p(z | step). Positive where the search
@@ -34,11 +35,15 @@ import cv2
 import handtrack as ht
 import numpy as np
 from handtrack import _core
-from handtrack.config import TrackerConfig
+from handtrack.config import TrackerConfig, dof_scales
 from handtrack.io import read_json
 from handtrack.pipeline import load_feasible_space
 from handtrack.tracker import ALL, Tracker
 from paper_table import rendered_sequence  # this script's folder is on sys.path
+
+# Simplex steps of the polish (rad, mm): small, so that it stays in the truth's basin
+# (the tracker's own refinement steps are wide on purpose, to leave a basin).
+POLISH_STEPS = dof_scales(2.0, 3.0, 8.0, 4.0)
 
 
 def polish(tracker: Tracker, obs, start: np.ndarray, rounds=3, simplices=8, max_iter=400):
@@ -46,7 +51,10 @@ def polish(tracker: Tracker, obs, start: np.ndarray, rounds=3, simplices=8, max_
     best = start
     for _ in range(rounds):
         starts = np.repeat(best[None], simplices, axis=0)
-        r = tracker._run(obs, starts, tracker._refine_simplices(starts), ALL, False, 1e-6, max_iter)
+        simplex = np.clip(
+            tracker._random_simplices(starts, POLISH_STEPS), ht.DOF_LOWER, ht.DOF_UPPER
+        )
+        r = tracker._run(obs, starts, simplex, ALL, False, 1e-6, max_iter)
         best = r["state"][int(np.argmax(r["log_likelihood"]))]
     return best
 
