@@ -418,6 +418,9 @@ class Tracker:
             # Sec. 4: new particle = Eq. 4 centroid; weight p(z|x) if converged, else 0.
             particles = f["state"]
             log_w = np.where(f["converged"], f["log_likelihood"], -np.inf)
+            # None converged (Eq. 3 within the iteration cap): every particle weighs its
+            # likelihood rather than none. At the shipped budgets no finger simplex meets
+            # Eq. 3, so this is the usual case (BENCHMARKS.md, session 12).
             if not np.isfinite(log_w).any():
                 log_w = f["log_likelihood"]
             est = particles[int(np.argmax(log_w))]
