@@ -35,11 +35,11 @@ import cv2
 import handtrack as ht
 import numpy as np
 from handtrack import _core
-from handtrack.config import TrackerConfig, dof_scales
+from handtrack.config import dof_scales
 from handtrack.io import read_json
-from handtrack.pipeline import load_feasible_space
 from handtrack.tracker import ALL, Tracker
-from paper_table import rendered_sequence  # this script's folder is on sys.path
+from one_step import load_configs, tracker_at  # this script's folder is on sys.path
+from paper_table import rendered_sequence
 
 # Simplex steps of the polish (rad, mm): small, so that it stays in the truth's basin
 # (the tracker's own refinement steps are wide on purpose, to leave a basin).
@@ -86,10 +86,16 @@ def frame_rows(seq: Path, configs: dict, feasible: dict, every: int, seed: int):
         truth_px = np.asarray(gt["frames"][t]["keypoints_2d_px"])
         row, floor_ll = {}, None
         for name, config in configs.items():
-            tracker = Tracker(model, camera, config, feasible[config.glove_data], seed=seed + t)
-            tracker.initialise(first, truth[0])
-            tracker.particles[:] = truth[t - 1]
-            tracker.history = [truth[t - 1].copy()]
+            tracker = tracker_at(
+                model,
+                camera,
+                config,
+                feasible[config.glove_data],
+                seed + t,
+                first,
+                gt["frames"][0],
+                truth[t - 1],
+            )
             step = tracker.step(image)
             tracker.history = [truth[t - 1].copy()]  # the same foreground ROI as the step's
             obs = tracker.observe(image)
@@ -118,10 +124,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.every < 1:
         ap.error("--every must be >= 1")
-    paths = args.config or []
-    if len({p.stem for p in paths}) < len(paths):
-        ap.error("--config files need distinct names: results are keyed by the file's stem")
-    configs = {p.stem: TrackerConfig.from_file(p) for p in paths} or {"paper": TrackerConfig()}
+    configs, feasible = load_configs(ap, args.config)
 
     def observation_model(c):
         fields = (c.likelihood, c.cues, c.num_samples, c.circle_points, c.circle_tolerance_px)
@@ -129,10 +132,6 @@ def main() -> None:
 
     if len({observation_model(c) for c in configs.values()}) > 1:
         ap.error("--config files must share the observation model (one floor for all)")
-    feasible = {}
-    for config in configs.values():
-        if config.glove_data not in feasible:
-            feasible[config.glove_data] = load_feasible_space(config, seed=0)
     rows = []
     for name in args.sequences:
         seq = rendered_sequence(args.out, name, args.frames, args.seed)

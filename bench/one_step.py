@@ -46,6 +46,30 @@ from paper_table import rendered_sequence  # this script's folder is on sys.path
 SEQUENCES = ["paper", "palm_rotation", "fast_fingers", "fist", "approach_retreat"]
 
 
+def tracker_at(model, camera, config, feasible, seed, first_frame, first_gt, start):
+    """A fresh tracker whose appearance is learned on frame 0 from the true pose and
+    whose particles and history all sit at ``start`` (26,)."""
+    tracker = Tracker(model, camera, config, feasible, seed=seed)
+    tracker.initialise(first_frame, np.asarray(first_gt["state"], dtype=float))
+    tracker.particles[:] = start
+    tracker.history = [start.copy()]
+    return tracker
+
+
+def load_configs(ap: argparse.ArgumentParser, paths: list[Path] | None):
+    """--config files by their file's stem (no files: the defaults, named "paper"), and
+    Psi per ``glove_data`` setting among them, built once."""
+    paths = paths or []
+    if len({p.stem for p in paths}) < len(paths):
+        ap.error("--config files need distinct names: results are keyed by the file's stem")
+    configs = {p.stem: TrackerConfig.from_file(p) for p in paths} or {"paper": TrackerConfig()}
+    feasible = {}
+    for config in configs.values():
+        if config.glove_data not in feasible:
+            feasible[config.glove_data] = load_feasible_space(config, seed=0)
+    return configs, feasible
+
+
 def step_errors(seq: Path, config: TrackerConfig, feasible, lag: int, every: int, seed: int):
     """Per tested frame: (2-D keypoint error px, evaluations, seconds) of one step."""
     gt = read_json(seq / "gt.json", "gt.json")
@@ -55,11 +79,10 @@ def step_errors(seq: Path, config: TrackerConfig, feasible, lag: int, every: int
     first = cv2.imread(str(frames[0]))
     out = []
     for t in range(lag, len(frames), every):
-        tracker = Tracker(model, camera, config, feasible, seed=seed * 100_003 + t)
-        tracker.initialise(first, np.asarray(gt["frames"][0]["state"], dtype=float))
         start = np.clip(np.asarray(gt["frames"][t - lag]["state"]), ht.DOF_LOWER, ht.DOF_UPPER)
-        tracker.particles[:] = start
-        tracker.history = [start.copy()]
+        tracker = tracker_at(
+            model, camera, config, feasible, seed * 100_003 + t, first, gt["frames"][0], start
+        )
         frame = cv2.imread(str(frames[t]))
         t0 = time.perf_counter()
         est = tracker.step(frame)
@@ -84,14 +107,7 @@ def main() -> None:
         ap.error("--lag and --every must be >= 1")
     if max(args.lag) >= args.frames:
         ap.error(f"--lag must be below --frames ({args.frames})")
-    paths = args.config or []
-    if len({p.stem for p in paths}) < len(paths):
-        ap.error("--config files need distinct names: results are keyed by the file's stem")
-    configs = {p.stem: TrackerConfig.from_file(p) for p in paths} or {"paper": TrackerConfig()}
-    feasible = {}  # Psi per glove_data setting, built once
-    for config in configs.values():
-        if config.glove_data not in feasible:
-            feasible[config.glove_data] = load_feasible_space(config, seed=0)
+    configs, feasible = load_configs(ap, args.config)
     sequences = []
     for seed in args.seeds:
         for name in args.sequences:
