@@ -451,3 +451,32 @@ def test_shipped_configs_load():
     for path in configs:
         config = TrackerConfig.from_file(path)
         assert config.to_dict() != TrackerConfig().to_dict(), path
+
+
+def test_velocity_prediction_moves_every_particle_by_the_damped_last_motion(feasible):
+    """The damped constant-velocity prediction (predict_velocity): every particle
+    translates by damping x the last frame-to-frame translation and turns by the damped
+    last rotation, composed on the left (re-derived here with scipy); fingers stay."""
+    from handtrack.tracker import Tracker
+
+    cam = ht.Camera(320, 240, 300, 300, 160, 120)
+    d = 0.7
+    config = TrackerConfig(predict_velocity=True, velocity_damping=d)
+    tracker = Tracker(ht.HandModel(), cam, config, feasible, seed=2)
+    rng = np.random.default_rng(0)
+    a = np.zeros(26)
+    a[:3], a[3:6] = [0.1, -0.2, 0.05], [10.0, -5.0, 450.0]
+    b = a.copy()
+    b[:3], b[3:6] = [0.15, -0.1, 0.0], [14.0, -2.0, 440.0]
+    particles = np.repeat(b[None], 30, axis=0)
+    particles[:, :6] += rng.normal(0, [0.05, 0.05, 0.05, 3, 3, 5], (30, 6))
+    particles[:, 6:] += rng.normal(0, 0.1, (30, 20))
+    tracker.particles, tracker.history = particles.copy(), [a, b]
+    tracker._predict()
+    last = Rotation.from_rotvec(b[:3]) * Rotation.from_rotvec(a[:3]).inv()
+    step = Rotation.from_rotvec(d * last.as_rotvec())
+    expected = particles.copy()
+    expected[:, 3:6] += d * (b[3:6] - a[3:6])
+    expected[:, :3] = (step * Rotation.from_rotvec(particles[:, :3])).as_rotvec()
+    np.testing.assert_allclose(tracker.particles, expected, atol=1e-12)
+    np.testing.assert_array_equal(tracker.particles[:, 6:], particles[:, 6:])
