@@ -6,18 +6,17 @@ import subprocess
 import sys
 from pathlib import Path
 
-from test_bench_one_step import LIGHT
+from test_bench_one_step import config_args
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = str(REPO / "bench" / "likelihood_floor.py")
 
 
 def test_floor_lies_near_the_truth_and_the_search_above_it(tmp_path):
-    config = tmp_path / "light.json"
-    config.write_text(json.dumps(LIGHT))
     run = subprocess.run(
         [sys.executable, SCRIPT, "--frames", "7", "--every", "3", "--sequences", "paper"]
-        + ["--out", str(tmp_path / "t"), "--config", str(config)],
+        + ["--out", str(tmp_path / "t")]
+        + config_args(tmp_path, {"light": {}}),
         capture_output=True,
         text=True,
         timeout=600,
@@ -35,11 +34,7 @@ def test_floor_lies_near_the_truth_and_the_search_above_it(tmp_path):
 
 
 def test_configs_with_different_observation_models_are_refused(tmp_path):
-    paths = []
-    for name, extra in (("a", {}), ("b", {"num_samples": 100})):
-        p = tmp_path / f"{name}.json"
-        p.write_text(json.dumps({**LIGHT, **extra}))
-        paths += ["--config", str(p)]
+    paths = config_args(tmp_path, {"a": {}, "b": {"num_samples": 100}})
     run = subprocess.run(
         [sys.executable, SCRIPT, "--frames", "4", "--out", str(tmp_path / "t")] + paths,
         capture_output=True,

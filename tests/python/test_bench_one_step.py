@@ -19,12 +19,18 @@ LIGHT = {
 }
 
 
-def test_one_step_from_ground_truth(tmp_path):
-    configs = []
-    for name, extra in (("light", {}), ("light_m8", {"circle_points": 8})):
-        path = tmp_path / f"{name}.json"
+def config_args(folder: Path, variants: dict) -> list[str]:
+    """``--config`` arguments for LIGHT plus each variant's fields, one NAME.json each."""
+    args = []
+    for name, extra in variants.items():
+        path = folder / f"{name}.json"
         path.write_text(json.dumps({**LIGHT, **extra}))
-        configs += ["--config", str(path)]
+        args += ["--config", str(path)]
+    return args
+
+
+def test_one_step_from_ground_truth(tmp_path):
+    configs = config_args(tmp_path, {"light": {}, "light_m8": {"circle_points": 8}})
     run = subprocess.run(
         [sys.executable, str(REPO / "bench" / "one_step.py"), "--frames", "7", "--every", "2"]
         + ["--lag", "1", "3", "--sequences", "paper", "--out", str(tmp_path / "t")]
