@@ -14,6 +14,13 @@ rendered it, so no calibration error enters):
 - **gap**: log p(z | floor) - log p(z | step). Positive where the search
   returned a state that scores *worse* than one in the truth's basin: the
   search, not the likelihood, is to blame for that frame's error.
+- **polished**: the step's search estimate polished where it is, under the
+  same likelihood: coordinate-wise Nelder-Mead over the global pose, then
+  each digit's 4 angles (the tracker's `polish_output` search, 2 simplices
+  per block, without its band or stronger silhouette term). If the polished
+  estimate closes the gap but keeps its error, the likelihood has optima that
+  far from the truth which score as high as the truth's: then the likelihood,
+  not the search, limits that frame.
 
     python bench/likelihood_floor.py [--config configs/fast.json ...] [--every 10]
         [--sequences paper palm_rotation fist] [--seed 0]
@@ -22,7 +29,8 @@ No --config: the paper's configuration (TrackerConfig defaults). The last line
 is one JSON object: `floor_mean_px` (once: it does not depend on the
 configuration) and, per configuration (named by its file's stem),
 `{name}_step_mean_px`, `_gap_mean`, `_search_worse_pct` (frames where the gap
-is positive), `_evals_per_frame`.
+is positive), `_evals_per_frame`, `_polished_px`, `_polished_gap_mean` and
+`_polished_beats_floor_pct`.
 """
 
 from __future__ import annotations
@@ -97,17 +105,28 @@ def frame_rows(seq: Path, configs: dict, feasible: dict, every: int, seed: int):
                 truth[t - 1],
             )
             step = tracker.step(image)
+            search = tracker.history[-1].copy()  # the estimate before any output polish
             tracker.history = [truth[t - 1].copy()]  # the same foreground ROI as the step's
             obs = tracker.observe(image)
+            polished, _ = tracker._polish(obs, search, evaluator=tracker.evaluator, band_px=0)
             if floor_ll is None:  # one floor: every configuration shares the observation model
                 floor = polish(tracker, obs, truth[t])
                 floor_ll = log_likelihood(tracker, obs, floor)
                 row["floor_px"] = keypoint_px(model, camera, floor, truth_px)
             gap = floor_ll - log_likelihood(tracker, obs, step.state)
-            row[name] = (keypoint_px(model, camera, step.state, truth_px), gap, step.nfev)
+            polished_gap = floor_ll - log_likelihood(tracker, obs, polished)
+            row[name] = (
+                keypoint_px(model, camera, step.state, truth_px),
+                gap,
+                step.nfev,
+                keypoint_px(model, camera, polished, truth_px),
+                polished_gap,
+            )
         rows.append(row)
         steps = "  ".join(
-            f"{n}: {r[0]:5.2f} px gap {r[1]:7.1f}" for n, r in row.items() if n != "floor_px"
+            f"{n}: {r[0]:5.2f} px gap {r[1]:7.1f}, polished {r[3]:5.2f} px gap {r[4]:7.1f}"
+            for n, r in row.items()
+            if n != "floor_px"
         )
         print(f"{seq.name:22s} t={t:3d} floor {row['floor_px']:5.2f} px  {steps}", flush=True)
     return rows
@@ -141,19 +160,28 @@ def main() -> None:
     figures["floor_mean_px"] = floor
     print(f"\nfloor (the likelihood's optimum in the truth's basin): {floor:.2f} px")
     head = f"{'configuration':16s} {'step px':>8s} {'gap':>7s} {'search worse':>12s}"
-    print(f"{head} {'evals/frame':>11s}")
+    print(f"{head} {'evals/frame':>11s} {'polished px':>11s} {'gap':>7s} {'beats floor':>11s}")
     for name in configs:
         step = np.array([r[name][0] for r in rows])
         gap = np.array([r[name][1] for r in rows])
         evals = float(np.mean([r[name][2] for r in rows]))
         worse = float(100 * np.mean(gap > 0))
-        print(f"{name:16s} {step.mean():8.2f} {gap.mean():7.1f} {worse:11.0f}% {evals:11.0f}")
+        polished = np.array([r[name][3] for r in rows])
+        polished_gap = np.array([r[name][4] for r in rows])
+        beats = float(100 * np.mean(polished_gap < 0))
+        print(
+            f"{name:16s} {step.mean():8.2f} {gap.mean():7.1f} {worse:11.0f}% {evals:11.0f} "
+            f"{polished.mean():11.2f} {polished_gap.mean():7.1f} {beats:10.0f}%"
+        )
         figures.update(
             {
                 f"{name}_step_mean_px": float(step.mean()),
                 f"{name}_gap_mean": float(gap.mean()),
                 f"{name}_search_worse_pct": worse,
                 f"{name}_evals_per_frame": evals,
+                f"{name}_polished_px": float(polished.mean()),
+                f"{name}_polished_gap_mean": float(polished_gap.mean()),
+                f"{name}_polished_beats_floor_pct": beats,
             }
         )
     print(json.dumps(figures))

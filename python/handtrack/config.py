@@ -84,6 +84,35 @@ class TrackerConfig:
     refine_step_trans_mm: float = 15.0
     refine_step_depth_mm: float = 40.0
     refine_step_finger_deg: float = 20.0
+    # Beyond the paper: polish of the reported estimate (``polish_output``). The search's
+    # likelihood keeps the silhouette term weak (sigma_s 0.025): with a strong one the
+    # particles slide into a closer hand with more curled fingers that fills the same
+    # silhouette (fist and palm_rotation were lost). Near the track, though, a strong
+    # silhouette term pulls the fingertips onto the image, where the weak one leaves
+    # optima ~4.8 px off that score as high as the truth's (BENCHMARKS.md, session 14).
+    # So each frame's estimate is polished under ``likelihood`` with ``polish_likelihood``
+    # over it: continuous NM over the global pose (global_step_* steps), then over each
+    # digit's 4 angles in turn, ``polish_simplices`` searches per block, each kept where
+    # it scores better (15 iterations: ~440 evaluations a frame; 40 gain 0.05 px more for
+    # 2.7x the cost). Only the output changes: the particles, their weights and the
+    # foreground region follow the unpolished estimate, and the polish draws its random
+    # simplices from its own stream, so a track's search is the same with or without it.
+    polish_output: bool = False
+    polish_likelihood: dict = field(default_factory=lambda: {"sigma_s": 0.00625})
+    polish_simplices: int = 2
+    max_iter_polish: int = 15
+    polish_step_finger_deg: float = 10.0
+    # The polish's silhouette term sees the foreground only this close to the search's
+    # estimate: skin-coloured clutter farther off would pull the strong term's hand
+    # towards it (0: all of the frame's foreground).
+    polish_band_px: int = 12
+    # The polish trusts the foreground only where the skin model separates the hand from
+    # its surroundings: on frame 0 at least this fraction of the foreground in the band
+    # around the initial pose's silhouette must lie on it, else the track is not
+    # polished (nor is one with foreground "mog2"). Eight rendered sequences: at 0.62
+    # and 0.74 the polish made the output worse, at >= 0.78 better; the 25 benchmark
+    # tracks range 0.62-0.89.
+    polish_min_precision: float = 0.75
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
     # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
     # in the paper (which favours poses that show more outline).
@@ -160,6 +189,8 @@ class TrackerConfig:
             "max_iter_continuous",
             "max_iter_global",
             "max_iter_refine",
+            "polish_simplices",
+            "max_iter_polish",
             "condensation_particles",
         ):
             v = getattr(self, name)
@@ -183,6 +214,7 @@ class TrackerConfig:
             "refine_step_trans_mm",
             "refine_step_depth_mm",
             "refine_step_finger_deg",
+            "polish_step_finger_deg",
             "finger_step_scale",
             "finger_min_step_deg",
             "eps_discrete",
@@ -206,6 +238,7 @@ class TrackerConfig:
             "predict_velocity",
             "use_feasible_space",
             "two_stage",
+            "polish_output",
         ):
             check(isinstance(getattr(self, name), bool), name, "true or false")
         check(
@@ -251,12 +284,33 @@ class TrackerConfig:
             isinstance(self.likelihood, dict), "likelihood", "an object of LikelihoodConfig fields"
         )
         check(isinstance(self.cues, dict), "cues", "an object of CueConfig fields")
+        check(
+            integer(self.polish_band_px) and 0 <= self.polish_band_px <= 1000,
+            "polish_band_px",
+            "an integer number of pixels in [0, 1000] (0: no band)",
+        )
+        check(
+            number(self.polish_min_precision) and 0 <= self.polish_min_precision <= 1,
+            "polish_min_precision",
+            "in [0, 1]",
+        )
+        check(
+            isinstance(self.polish_likelihood, dict),
+            "polish_likelihood",
+            "an object of LikelihoodConfig fields",
+        )
         self.likelihood_config()  # validates the field names and values
+        self.polish_likelihood_config()
         self.cue_config()
 
     def likelihood_config(self) -> _core.LikelihoodConfig:
         fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood}
         return _apply(_core.LikelihoodConfig(), fields, "likelihood")
+
+    def polish_likelihood_config(self) -> _core.LikelihoodConfig:
+        """The output polish's likelihood: ``polish_likelihood`` over ``likelihood``."""
+        fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood, **self.polish_likelihood}
+        return _apply(_core.LikelihoodConfig(), fields, "polish_likelihood")
 
     def cue_config(self) -> _core.CueConfig:
         return _apply(_core.CueConfig(), self.cues, "cues")

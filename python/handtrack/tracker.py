@@ -16,7 +16,10 @@ One frame:
   particles are drawn in proportion to weight^(1/T) (``weight_temperature``,
   30 by default; T = 1 is the paper);
   4. beyond the paper, off by default (``refine_particles``): continuous NM over
-     all 26 DOF from the best particles, kept where it scores better.
+     all 26 DOF from the best particles, kept where it scores better;
+  5. beyond the paper, off by default (``polish_output``): the reported estimate is
+     polished under a likelihood with a stronger silhouette term (global pose, then
+     digit by digit), on the foreground near the estimate; the particles never see it.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from .resampling import normalised_weights, systematic_resample
 GLOBAL = list(range(6))
 FINGERS = list(range(6, 26))
 ALL = list(range(26))
+DIGITS = [list(range(6 + 4 * d, 10 + 4 * d)) for d in range(5)]  # each digit's 4 angles
 
 
 @dataclass
@@ -121,6 +125,11 @@ class Tracker:
         self.model, self.camera = model, camera
         self.projector = _core.Projector(model, camera, config.projection_config())
         self.evaluator = _core.HandEvaluator(self.projector, config.likelihood_config())
+        self.polish_evaluator = (
+            _core.HandEvaluator(self.projector, config.polish_likelihood_config())
+            if config.polish_output
+            else None
+        )
         self.cues = config.cue_config()
         if config.method == "mcnm" and feasible is None:
             raise ValueError(
@@ -130,6 +139,7 @@ class Tracker:
             raise ValueError(f"feasible: expected 20 finger angles per sample, got {feasible.dim}")
         self.feasible = feasible
         self._samples = None  # Psi's samples (and float32 copies), loaded on first use
+        self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.skin = None
         self.background = None
@@ -138,6 +148,10 @@ class Tracker:
         self.history: list[np.ndarray] = []
         self._frames_seen = 0
         self._hidden_log = 0.0
+        # polish_output: frame 0's foreground precision near the hand, and whether it
+        # passed polish_min_precision (set by initialise).
+        self.polish_precision = None
+        self.polish_active = False
 
     # ---- observation ----------------------------------------------------------
     def _check_frame(self, frame: np.ndarray) -> np.ndarray:
@@ -210,6 +224,12 @@ class Tracker:
         self.particles = np.repeat(state[None], n, axis=0)
         self.log_weights = np.zeros(n)
         self.history = [state.copy()]
+        if self.polish_evaluator is not None and self.config.foreground == "skin":
+            fg = self.observe(frame).foreground
+            sil = self.projector.silhouette(state)
+            near = fg & self._band(sil, self.config.polish_band_px)
+            self.polish_precision = float((near & sil).sum()) / max(int(near.sum()), 1)
+            self.polish_active = self.polish_precision >= self.config.polish_min_precision
 
     def step(self, frame: np.ndarray) -> FrameEstimate:
         if self.particles is None:
@@ -232,6 +252,13 @@ class Tracker:
         else:
             nfev = self._condensation(obs)
         est = self._estimate()
+        # The foreground region and the velocity follow the search's own estimate, so
+        # that the polish changes the output only.
+        self.history.append(est.copy())
+        self.history = self.history[-3:]
+        if self.polish_active:
+            est, polish_nfev = self._polish(obs, est)
+            nfev += polish_nfev
         parts = self.evaluator.parts(obs, est)
         ll = float(
             _core.tracking_log_likelihood(
@@ -239,8 +266,6 @@ class Tracker:
             )[0]
         )
         quality = track_quality(obs.foreground_count, parts.model_area_px, parts.xor_px)
-        self.history.append(est.copy())
-        self.history = self.history[-3:]
         return FrameEstimate(
             state=est,
             log_likelihood=ll,
@@ -272,9 +297,11 @@ class Tracker:
 
     def _global_simplices(self, starts: np.ndarray) -> np.ndarray:
         """(M, 26) -> (M, 7, 6): the "stochastic" NM's simplices over g (Sec. 5)."""
+        return self._random_simplices(starts[:, GLOBAL], self._global_steps())
+
+    def _global_steps(self) -> np.ndarray:
         c = self.config
-        steps = dof_scales(c.global_step_rot_deg, c.global_step_trans_mm, c.global_step_depth_mm)
-        return self._random_simplices(starts[:, GLOBAL], steps)
+        return dof_scales(c.global_step_rot_deg, c.global_step_trans_mm, c.global_step_depth_mm)
 
     def _refine_simplices(self, starts: np.ndarray) -> np.ndarray:
         """(M, 26) -> (M, 27, 26): simplices of the joint refinement over all DOF."""
@@ -287,11 +314,15 @@ class Tracker:
         )
         return np.clip(self._random_simplices(starts, steps), DOF_LOWER, DOF_UPPER)
 
-    def _random_simplices(self, starts: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    def _random_simplices(
+        self, starts: np.ndarray, steps: np.ndarray, rng: np.random.Generator | None = None
+    ) -> np.ndarray:
         """(M, n) starts -> (M, n + 1, n): a randomly rotated right-angled simplex around
-        each start, edge i scaled by steps[i] along the rotated axes."""
+        each start, edge i scaled by steps[i] along the rotated axes (drawn from ``rng``,
+        by default the tracker's)."""
         m, n = starts.shape
-        q, r = np.linalg.qr(self.rng.standard_normal((m, n, n)))
+        rng = self.rng if rng is None else rng
+        q, r = np.linalg.qr(rng.standard_normal((m, n, n)))
         q *= np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]  # uniform random rotations
         simplices = np.repeat(starts[:, None, :], n + 1, axis=1)
         simplices[:, 1:, :] += np.transpose(q, (0, 2, 1)) * steps
@@ -359,10 +390,21 @@ class Tracker:
             near = np.argpartition(d, k - 1, axis=1)[:, :k]
         return near[inverse.reshape(-1)]
 
-    def _run(self, obs, starts, simplices, free, two_stage, eps, max_iter):
+    def _run(
+        self,
+        obs,
+        starts,
+        simplices,
+        free,
+        two_stage,
+        eps,
+        max_iter,
+        evaluator=None,
+        hidden_log=None,
+    ):
         c = self.config
         return _core.run_stage(
-            self.evaluator,
+            self.evaluator if evaluator is None else evaluator,
             obs,
             starts,
             simplices,
@@ -376,7 +418,7 @@ class Tracker:
             adaptive=c.adaptive_coefficients,
             num_threads=c.threads,
             hidden=c.hidden_samples,
-            hidden_sample_log=self._hidden_log,
+            hidden_sample_log=self._hidden_log if hidden_log is None else hidden_log,
             prior_sigma=c.prior_sigma(),
         )
 
@@ -450,6 +492,61 @@ class Tracker:
         particles[best[better]] = r["state"][better]
         log_w[best[better]] = r["log_likelihood"][better]
         return int(r["nfev"].sum())
+
+    def _band(self, silhouette: np.ndarray, r: int) -> np.ndarray:
+        """0/1 mask of the pixels within r px of a silhouette (all if r is 0)."""
+        if r <= 0:
+            return np.ones_like(silhouette)
+        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        return cv2.dilate(silhouette, disk)
+
+    def _polish(self, obs, est: np.ndarray, evaluator=None, band_px=None) -> tuple[np.ndarray, int]:
+        """The output polish (``polish_output``): coordinate-wise continuous NM under the
+        polish likelihood, on the foreground within ``polish_band_px`` of the estimate's
+        silhouette, the global pose first, then each digit's 4 angles; a block's
+        best search replaces the estimate where it scores better. Its random simplices
+        come from a stream of its own (seeded by the tracker's seed and the frame), so
+        the tracker's draws, and with them the track, are those of a run without it.
+        ``evaluator`` and ``band_px`` override the polish likelihood and the band (for
+        bench/likelihood_floor.py, which polishes under the tracking likelihood)."""
+        c = self.config
+        evaluator = self.polish_evaluator if evaluator is None else evaluator
+        band_px = c.polish_band_px if band_px is None else band_px
+        rng = np.random.default_rng([self.seed, self._frames_seen])
+        if band_px > 0:
+            band = self._band(self.projector.silhouette(est), band_px)
+            obs = _core.Observation.from_maps(
+                obs.edges, obs.foreground & band, obs.orientation, obs.pad_px
+            )
+        hidden_log = (
+            _core.clutter_edge_log(evaluator, obs, 4096, self._frames_seen - 1)
+            if c.hidden_samples == "constant"
+            else 0.0
+        )
+        best = _core.tracking_log_likelihood(evaluator, obs, est, c.hidden_samples, hidden_log)[0]
+        nfev = 1
+        finger_steps = np.full(4, np.radians(c.polish_step_finger_deg))
+        blocks = [(GLOBAL, self._global_steps())] + [(digit, finger_steps) for digit in DIGITS]
+        for free, steps in blocks:
+            starts = np.repeat(est[None], c.polish_simplices, axis=0)
+            simplices = self._random_simplices(starts[:, free], steps, rng)
+            simplices = np.clip(simplices, DOF_LOWER[free], DOF_UPPER[free])
+            r = self._run(
+                obs,
+                starts,
+                simplices,
+                free,
+                False,
+                c.eps_continuous,
+                c.max_iter_polish,
+                evaluator=evaluator,
+                hidden_log=hidden_log,
+            )
+            nfev += int(r["nfev"].sum())
+            i = int(np.argmax(r["log_likelihood"]))
+            if r["log_likelihood"][i] > best:
+                est, best = r["state"][i], r["log_likelihood"][i]
+        return est.copy(), nfev
 
     def _condensation(self, obs) -> int:
         """CONDENSATION (Isard & Blake): resample, predict with noise, weight."""

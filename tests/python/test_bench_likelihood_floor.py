@@ -31,6 +31,10 @@ def test_floor_lies_near_the_truth_and_the_search_above_it(tmp_path):
     assert figures["light_step_mean_px"] > figures["floor_mean_px"], figures
     assert figures["light_gap_mean"] > 0, figures
     assert figures["light_evals_per_frame"] > 0
+    # Polishing the step's estimate where it is, under the same likelihood, only ever
+    # raises its score (a block's result is kept only where it scores better).
+    assert figures["light_polished_gap_mean"] <= figures["light_gap_mean"], figures
+    assert figures["light_polished_px"] > 0
 
 
 def test_configs_with_different_observation_models_are_refused(tmp_path):

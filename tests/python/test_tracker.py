@@ -480,3 +480,82 @@ def test_velocity_prediction_moves_every_particle_by_the_damped_last_motion(feas
     expected[:, :3] = (step * Rotation.from_rotvec(particles[:, :3])).as_rotvec()
     np.testing.assert_allclose(tracker.particles, expected, atol=1e-12)
     np.testing.assert_array_equal(tracker.particles[:, 6:], particles[:, 6:])
+
+
+@pytest.fixture(scope="module")
+def clean_sequence(tmp_path_factory):
+    """A sequence whose skin model separates the hand well (frame-0 precision 0.89;
+    the ``sequence`` fixture's background has skin-coloured patches beside the hand: 0.62)."""
+    out = tmp_path_factory.mktemp("seq") / "paper_clean"
+    make_sequence("paper", out, n_frames=8, seed=7)
+    return out
+
+
+def _polish_pair(sequence, feasible):
+    """Trackers without and with polish_output (same seed), on frame 0 of ``sequence``."""
+    import cv2
+    from handtrack.io import read_json
+    from handtrack.tracker import Tracker
+
+    cam = ht.Camera.from_json(sequence / "camera.json")
+    gt = read_json(sequence / "gt.json", "gt.json")
+    model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
+    frames = [cv2.imread(str(p)) for p in sorted((sequence / "frames").iterdir())]
+    trackers = {}
+    for polish in (False, True):
+        config = TrackerConfig(**{**FAST, "refine_particles": 2, "polish_output": polish})
+        trackers[polish] = Tracker(model, cam, config, feasible, seed=1)
+        trackers[polish].initialise(frames[0], np.asarray(gt["frames"][0]["state"]))
+    return trackers, frames, gt, cam, model
+
+
+def test_output_polish_changes_the_output_only(clean_sequence, feasible):
+    """polish_output: the particles and weights of every frame are those of the same
+    run without it (the polish draws from its own stream and the foreground region
+    follows the search's estimate), each reported state scores at least the search's
+    estimate under the polish likelihood (sigma_s 0.00625), and the output is closer to
+    the ground truth over the sequence (2.38 -> 1.69 px here; polished under the
+    tracking likelihood instead, 2.71 px). Whole tracks:
+    BENCHMARKS.md, session 14."""
+    from handtrack import _core
+
+    trackers, frames, gt, cam, model = _polish_pair(clean_sequence, feasible)
+    assert trackers[True].polish_active and trackers[True].polish_precision > 0.78
+    errors = {False: [], True: []}
+    for t in range(1, len(frames)):
+        plain, polished = trackers[False].step(frames[t]), trackers[True].step(frames[t])
+        assert np.array_equal(trackers[False].particles, trackers[True].particles)
+        assert np.array_equal(trackers[False].log_weights, trackers[True].log_weights)
+        assert polished.nfev > plain.nfev
+        obs = trackers[True].observe(frames[t])
+        ll = _core.tracking_log_likelihood(
+            trackers[True].polish_evaluator, obs, np.stack([plain.state, polished.state])
+        )
+        assert ll[1] >= ll[0] - 1e-9 * abs(ll[0])
+        truth_px = np.asarray(gt["frames"][t]["keypoints_2d_px"])
+        for key, est in ((False, plain), (True, polished)):
+            px = cam.project(model.keypoints(est.state))
+            errors[key].append(np.linalg.norm(px - truth_px, axis=1).mean())
+    assert np.mean(errors[True]) < np.mean(errors[False]) - 0.3, errors
+
+
+def test_output_polish_stays_off_where_frame_0_segmentation_is_poor(sequence, feasible):
+    """Where the skin model marks much of the background near the hand (the ``sequence``
+    fixture), the strong silhouette term would pull the hand towards it (2.1 -> 8.9 px
+    when forced on), so the polish stays off: the output is the search's estimate."""
+    trackers, frames, *_ = _polish_pair(sequence, feasible)
+    assert trackers[True].polish_precision < 0.7 and not trackers[True].polish_active
+    for frame in frames[1:4]:
+        plain, polished = trackers[False].step(frame), trackers[True].step(frame)
+        assert np.array_equal(plain.state, polished.state) and plain.nfev == polished.nfev
+
+
+def test_polish_fields_are_validated():
+    with pytest.raises(ValueError, match="polish_likelihood"):
+        TrackerConfig(polish_likelihood={"sigma_s": -1.0})
+    with pytest.raises(ValueError, match="polish_likelihood"):
+        TrackerConfig(polish_likelihood={"no_such_field": 1.0})
+    with pytest.raises(ValueError, match="polish_simplices"):
+        TrackerConfig(polish_simplices=0)
+    with pytest.raises(ValueError, match="polish_output"):
+        TrackerConfig(polish_output=1)
