@@ -173,6 +173,7 @@ def track(
                         extra={
                             "log_likelihood": round(est.log_likelihood, 4),
                             "evaluations": est.nfev,
+                            "polished": est.polished,
                         },
                     )
                 )

@@ -53,6 +53,7 @@ class FrameEstimate:
     lost: bool
     nfev: int  # likelihood evaluations this frame
     parts: object  # LikelihoodParts of the estimate
+    polished: bool = False  # state is the output polish's (polish_output), not the search's
 
 
 @lru_cache(maxsize=1)
@@ -273,6 +274,7 @@ class Tracker:
             lost=bool(quality < self.config.lost_quality),
             nfev=int(nfev),
             parts=parts,
+            polished=self.polish_active,
         )
 
     def _predict(self) -> None:

@@ -526,7 +526,7 @@ def test_output_polish_changes_the_output_only(clean_sequence, feasible):
         plain, polished = trackers[False].step(frames[t]), trackers[True].step(frames[t])
         assert np.array_equal(trackers[False].particles, trackers[True].particles)
         assert np.array_equal(trackers[False].log_weights, trackers[True].log_weights)
-        assert polished.nfev > plain.nfev
+        assert polished.nfev > plain.nfev and polished.polished and not plain.polished
         obs = trackers[True].observe(frames[t])
         ll = _core.tracking_log_likelihood(
             trackers[True].polish_evaluator, obs, np.stack([plain.state, polished.state])
@@ -548,6 +548,14 @@ def test_output_polish_stays_off_where_frame_0_segmentation_is_poor(sequence, fe
     for frame in frames[1:4]:
         plain, polished = trackers[False].step(frame), trackers[True].step(frame)
         assert np.array_equal(plain.state, polished.state) and plain.nfev == polished.nfev
+        assert not polished.polished
+
+
+def test_result_json_says_whether_a_frame_was_polished(clean_sequence, tmp_path, feasible):
+    for polish in (True, False):
+        out = run_track(clean_sequence, tmp_path, feasible, f"r{polish}.json", polish_output=polish)
+        frames = json.loads(out.read_text())["frames"]
+        assert [f["polished"] for f in frames] == [polish] * len(frames)
 
 
 def test_polish_fields_are_validated():
