@@ -93,10 +93,11 @@ class TrackerConfig:
     # So each frame's estimate is polished under ``likelihood`` with ``polish_likelihood``
     # over it: continuous NM over the global pose (global_step_* steps), then over each
     # digit's 4 angles in turn, ``polish_simplices`` searches per block, each kept where
-    # it scores better (15 iterations: ~440 evaluations a frame; 40 gain 0.05 px more for
-    # 2.7x the cost). Only the output changes: the particles, their weights and the
-    # foreground region follow the unpolished estimate, and the polish draws its random
-    # simplices from its own stream, so a track's search is the same with or without it.
+    # it scores better (15 iterations: ~440 evaluations a frame; 40 gained another 0.07 px
+    # over 25 tracks for 2.7x the cost). Only the output changes: the particles, their
+    # weights and the foreground region follow the unpolished estimate, and the polish
+    # draws its random simplices from its own stream, so a track's search is the same with
+    # or without it.
     polish_output: bool = False
     polish_likelihood: dict = field(default_factory=lambda: {"sigma_s": 0.00625})
     polish_simplices: int = 2
