@@ -66,6 +66,16 @@ def run_track(sequence, tmp_path, feasible, name="result.json", **cfg):
     return out
 
 
+def load_sequence(sequence):
+    """A rendered sequence's camera, ground truth, hand model and frame paths."""
+    from handtrack.io import read_json
+
+    cam = ht.Camera.from_json(sequence / "camera.json")
+    gt = read_json(sequence / "gt.json", "gt.json")
+    model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
+    return cam, gt, model, sorted((sequence / "frames").iterdir())
+
+
 def test_resampling_is_proportional_and_guarded():
     rng = np.random.default_rng(0)
     w = np.array([0.1, 0.0, 0.6, 0.3])
@@ -208,13 +218,9 @@ def test_joint_refinement_improves_only_the_best_particles(sequence, feasible):
     is a benchmark question: BENCHMARKS.md, "Session 12".)"""
     import cv2
     from handtrack import _core
-    from handtrack.io import read_json
     from handtrack.tracker import Tracker
 
-    cam = ht.Camera.from_json(sequence / "camera.json")
-    gt = read_json(sequence / "gt.json", "gt.json")
-    model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
-    frames = sorted((sequence / "frames").iterdir())
+    cam, gt, model, frames = load_sequence(sequence)
     config = TrackerConfig(**{**FAST, "refine_particles": 2})
     tracker = Tracker(model, cam, config, feasible, seed=0)
     tracker.initialise(cv2.imread(str(frames[0])), np.asarray(gt["frames"][0]["state"]))
@@ -494,13 +500,10 @@ def clean_sequence(tmp_path_factory):
 def _polish_pair(sequence, feasible):
     """Trackers without and with polish_output (same seed), on frame 0 of ``sequence``."""
     import cv2
-    from handtrack.io import read_json
     from handtrack.tracker import Tracker
 
-    cam = ht.Camera.from_json(sequence / "camera.json")
-    gt = read_json(sequence / "gt.json", "gt.json")
-    model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
-    frames = [cv2.imread(str(p)) for p in sorted((sequence / "frames").iterdir())]
+    cam, gt, model, paths = load_sequence(sequence)
+    frames = [cv2.imread(str(p)) for p in paths]
     trackers = {}
     for polish in (False, True):
         config = TrackerConfig(**{**FAST, "refine_particles": 2, "polish_output": polish})
@@ -515,7 +518,7 @@ def test_output_polish_changes_the_output_only(clean_sequence, feasible):
     follows the search's estimate), each reported state scores at least the search's
     estimate under the polish likelihood (sigma_s 0.00625), and the output is closer to
     the ground truth over the sequence (2.38 -> 1.69 px here; polished under the
-    tracking likelihood instead, 2.71 px). Whole tracks:
+    tracking likelihood instead, 2.72 px). Whole tracks:
     BENCHMARKS.md, session 14."""
     from handtrack import _core
 
