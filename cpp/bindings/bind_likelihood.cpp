@@ -105,6 +105,7 @@ void bind_likelihood(py::module_& m) {
                                                   "q",
                                                   "lambda_per_px",
                                                   "search_px",
+                                                  "edge_inset_px",
                                                   "orientation_gating",
                                                   "orientation_tolerance_rad",
                                                   "sigma_s",
@@ -122,6 +123,8 @@ void bind_likelihood(py::module_& m) {
       .def_readwrite("lambda_per_px", &LikelihoodConfig::lambda_per_px,
                      "lambda: clutter edge density along the normal (1/px)")
       .def_readwrite("search_px", &LikelihoodConfig::search_px, "W: search half-window (px)")
+      .def_readwrite("edge_inset_px", &LikelihoodConfig::edge_inset_px,
+                     "delta: the edge is expected delta px inside the outline (beyond the paper)")
       .def_readwrite("orientation_gating", &LikelihoodConfig::orientation_gating,
                      "count an edge only if its gradient is parallel to the normal")
       .def_readwrite("orientation_tolerance_rad", &LikelihoodConfig::orientation_tolerance_rad,

@@ -41,8 +41,8 @@ constexpr int kMaxSteps = 2 * kMaxSearchPx + 1;
 // (vectorisable), a bit per step that hits an edge (no data-dependent
 // branch), then a weight for each hit (typically a few).
 inline double edge_weight_sum(const EdgeView& v, const EdgeSample& s, int W, const double* w,
-                              bool gate, double cos_tol) {
-  const double x = s.x_px, y = s.y_px, nx = s.nx, ny = s.ny;
+                              bool gate, double cos_tol, double inset) {
+  const double nx = s.nx, ny = s.ny, x = s.x_px - inset * nx, y = s.y_px - inset * ny;
   const int steps = 2 * W + 1;
   int32_t offset[kMaxSteps];
   // Fast path: both ends of the search line round into the padded map, so
@@ -106,7 +106,7 @@ EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int coun
     if (!samples[i].visible) continue;
     ++total.visible;
     const double sum = edge_weight_sum(v, samples[i], c.search_px, model.step_weights(), gate,
-                                       model.cos_tolerance());
+                                       model.cos_tolerance(), c.edge_inset_px);
     product *= 1.0 + sum;
     if (product > kProductLimit) {
       total.log_sum += std::log(product);
@@ -129,6 +129,9 @@ void validate(const LikelihoodConfig& c) {
   require_finite_positive(c.lambda_per_px, "lambda_per_px");
   require(c.search_px >= 0 && c.search_px <= kMaxSearchPx, "search_px",
           "in [0, " + std::to_string(kMaxSearchPx) + "]", std::to_string(c.search_px));
+  require(std::isfinite(c.edge_inset_px) && std::abs(c.edge_inset_px) <= c.search_px,
+          "edge_inset_px", "finite, with |edge_inset_px| <= search_px",
+          std::to_string(c.edge_inset_px));
   require(std::isfinite(c.orientation_tolerance_rad) && c.orientation_tolerance_rad >= 0 &&
               c.orientation_tolerance_rad <= kPi / 2,
           "orientation_tolerance_rad", "in [0, pi/2]", std::to_string(c.orientation_tolerance_rad));
@@ -166,10 +169,10 @@ void edge_log_terms(const Observation& obs, const EdgeSample* samples, int count
   const EdgeView v = edge_view(obs);
   const LikelihoodConfig& c = model.config();
   for (int i = 0; i < count; ++i)
-    out[i] = samples[i].visible
-                 ? std::log1p(edge_weight_sum(v, samples[i], c.search_px, model.step_weights(),
-                                              c.orientation_gating, model.cos_tolerance()))
-                 : 0.0;
+    out[i] = samples[i].visible ? std::log1p(edge_weight_sum(
+                                      v, samples[i], c.search_px, model.step_weights(),
+                                      c.orientation_gating, model.cos_tolerance(), c.edge_inset_px))
+                                : 0.0;
 }
 
 int64_t silhouette_area(const RowSpan* spans, int count) noexcept {

@@ -11,12 +11,14 @@ def ref_log_pk(edges, theta, points, normals, visible, cfg):
     """log p_k of Sec. 5 written out in numpy, one row of steps per sample.
 
     p_k = 1 + 1/(sqrt(2 pi) sigma_e q lambda) sum_m exp(-(z_m - x_k)^2 / 2 sigma_e^2),
-    z_m the edge pixels round(x_k + s n_k), s = -W..W, off-image pixels never edges.
+    z_m the edge pixels round(x_k - delta n_k + s n_k), s = -W..W (delta: edge_inset_px),
+    off-image pixels never edges.
     Returns (log p_k per sample, smallest gating margin seen at an edge pixel).
     """
     # The kernel stores sample positions as float32 (EdgeSample).
     p = points.astype(np.float32).astype(np.float64)
     n = normals.astype(np.float32).astype(np.float64)
+    p = p - cfg.edge_inset_px * n  # where the edge is expected: delta px inside the outline
     steps = np.arange(-cfg.search_px, cfg.search_px + 1, dtype=np.float64)
     px = p[:, :1] + steps * n[:, :1]
     py = p[:, 1:] + steps * n[:, 1:]
@@ -144,7 +146,8 @@ def test_edge_term_on_constructed_cases():
 
 @pytest.mark.parametrize("gating", [False, True])
 @pytest.mark.parametrize("pad", [0, 4, 32])
-def test_edge_term_equals_numpy_on_random_cases(gating, pad):
+@pytest.mark.parametrize("inset", [0.0, 0.75, -2.5])
+def test_edge_term_equals_numpy_on_random_cases(gating, pad, inset):
     rng = np.random.default_rng(100 + pad + gating)
     h, w = 24, 31
     edges = (rng.random((h, w)) < 0.2).astype(np.uint8)
@@ -157,6 +160,7 @@ def test_edge_term_equals_numpy_on_random_cases(gating, pad):
         search_px=6,
         orientation_gating=gating,
         orientation_tolerance_rad=0.4,
+        edge_inset_px=inset,
     )
     k = 200
     points = rng.uniform([-8, -8], [w + 8, h + 8], (k, 2))
@@ -170,6 +174,28 @@ def test_edge_term_equals_numpy_on_random_cases(gating, pad):
     assert np.count_nonzero(ref) > (20 if gating else 60)  # not vacuous
     total = _core.edge_log_likelihood(obs, points, normals, visible, cfg)
     assert total == pytest.approx(ref.sum(), rel=1e-9)
+
+
+def test_edge_inset_moves_the_expected_edge_inside_the_outline():
+    edges = np.zeros((30, 40), np.uint8)
+    edges[:, 20] = 1  # an edge line at x = 20
+    obs = _core.Observation.from_maps(edges, np.zeros_like(edges))
+    scale = 1 / (math.sqrt(2 * math.pi) * 2.0 * 0.1 * 0.05)
+    outward = np.array([[1.0, 0.0]])
+    for x, inset, s in [(21.0, 1.0, 0), (20.0, 1.0, 1), (24.0, 2.0, 2), (18.0, -2.0, 0)]:
+        cfg = _core.LikelihoodConfig(edge_inset_px=inset)
+        got = _core.edge_log_terms(obs, np.array([[x, 15.0]]), outward, None, cfg)[0]
+        # The search runs from x - inset: the line is s px from where the edge is expected.
+        assert got == pytest.approx(math.log1p(scale * math.exp(-(s**2) / 8)), rel=1e-12), x
+    for bad in (float("nan"), 10.5, -11.0):
+        with pytest.raises(ValueError, match="edge_inset_px"):
+            _core.edge_log_terms(
+                obs,
+                np.array([[20.0, 15.0]]),
+                outward,
+                None,
+                _core.LikelihoodConfig(edge_inset_px=bad),
+            )
 
 
 def test_gating_keeps_parallel_edges_either_sign():

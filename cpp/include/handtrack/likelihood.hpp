@@ -26,6 +26,11 @@ struct LikelihoodConfig {
   double q = 0.1;               // probability that the true edge is not detected
   double lambda_per_px = 0.05;  // λ, density of clutter edges along the normal
   int search_px = 10;           // W: search x_k + s n_k for integer s in [-W, W]
+  // δ: where the edge is expected, inside the outline: the search runs from
+  // x_k - δ n_k (n_k outward). Canny on a shaded limb marks the steepest
+  // gradient, which lies inside the occluding contour (the rim is dark and
+  // the image blurred); δ = 0 is the paper's model. Beyond the paper.
+  double edge_inset_px = 0.0;
   // If set, an edge pixel counts only where the image gradient is parallel to
   // the sample normal within the tolerance (either sign: the contrast of a
   // hand against its background can go either way).
