@@ -1,0 +1,114 @@
+"""Where a tracked frame's time goes, stage by stage, on one rendered sequence.
+
+Wraps the tracker's stages (each one batched C++ call: the global search, the finger
+search, the joint refinement, the output polish's blocks) and its observation step
+with timers, tracks the sequence, and prints per frame: milliseconds, likelihood
+evaluations and microseconds of wall time per evaluation for each stage, and what is
+left (Python bookkeeping: drawing particles, building simplices, the estimate).
+
+    python bench/frame_profile.py [--config configs/paper_one_pass.json]
+        [--sequence paper] [--frames 150] [--seed 0]
+
+The last line is one JSON object: `fps`, `ms_per_frame`, `mean_px` (2-D keypoint
+error against the ground truth), and per stage
+`{stage}_ms`, `{stage}_evals` and `{stage}_us_per_eval`, plus `other_ms`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import time
+from pathlib import Path
+
+import cv2
+import handtrack as ht
+import numpy as np
+from handtrack.config import TrackerConfig
+from handtrack.io import read_json
+from handtrack.pipeline import load_feasible_space
+from handtrack.tracker import Tracker
+from paper_table import rendered_sequence  # this script's folder is on sys.path
+
+STAGE = {6: "global", 20: "fingers", 26: "refine", 4: "polish_digit"}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--config", type=Path, default=Path("configs/paper_one_pass.json"))
+    ap.add_argument("--sequence", default="paper")
+    ap.add_argument("--frames", type=int, default=150)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
+    a = ap.parse_args()
+    config = TrackerConfig.from_file(a.config)
+    seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
+    gt = read_json(seq / "gt.json")
+    camera = ht.Camera.from_json(seq / "camera.json")
+    model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
+    frames = [cv2.imread(str(p)) for p in sorted((seq / "frames").iterdir())]
+    tracker = Tracker(model, camera, config, load_feasible_space(config, seed=0), seed=a.seed)
+
+    seconds = collections.defaultdict(float)
+    evals = collections.defaultdict(int)
+    run, observe = tracker._run, tracker.observe
+
+    def timed_run(obs, starts, simplices, free, *args, evaluator=None, **kw):
+        stage = STAGE.get(len(free), f"{len(free)}_dof")
+        if evaluator is not None and stage == "global":
+            stage = "polish_global"
+        t = time.perf_counter()
+        r = run(obs, starts, simplices, free, *args, evaluator=evaluator, **kw)
+        seconds[stage] += time.perf_counter() - t
+        evals[stage] += int(r["nfev"].sum())
+        return r
+
+    def timed_observe(frame):
+        t = time.perf_counter()
+        obs = observe(frame)
+        seconds["observe"] += time.perf_counter() - t
+        return obs
+
+    tracker._run, tracker.observe = timed_run, timed_observe
+    tracker.initialise(frames[0], np.asarray(gt["frames"][0]["state"], dtype=float))
+    seconds.clear()  # frame 0's observation belongs to the initialisation
+    errors = []
+    t0 = time.perf_counter()
+    for i, frame in enumerate(frames[1:], start=1):
+        est = tracker.step(frame)
+        truth = np.asarray(gt["frames"][i]["keypoints_2d_px"])
+        errors.append(np.linalg.norm(camera.project(model.keypoints(est.state)) - truth, axis=1))
+    total = time.perf_counter() - t0
+    n = len(frames) - 1
+    print(
+        f"{a.config} on {seq.name}: {n / total:.2f} frames/s, {1000 * total / n:.1f} ms a frame, "
+        f"mean 2-D error {np.mean(errors):.2f} px"
+    )
+    figures = {
+        "fps": n / total,
+        "ms_per_frame": 1000 * total / n,
+        "mean_px": float(np.mean(errors)),
+    }
+    print(f"{'stage':<14} {'ms/frame':>9} {'share':>6} {'evals/frame':>12} {'us/eval':>8}")
+    for stage, s in seconds.items():
+        per_eval = 1e6 * s / evals[stage] if evals[stage] else float("nan")
+        print(
+            f"{stage:<14} {1000 * s / n:9.1f} {100 * s / total:5.1f}% {evals[stage] / n:12.0f} "
+            f"{per_eval:8.1f}"
+        )
+        figures.update(
+            {
+                f"{stage}_ms": 1000 * s / n,
+                f"{stage}_evals": evals[stage] / n,
+                f"{stage}_us_per_eval": per_eval if evals[stage] else None,
+            }
+        )
+    other = total - sum(seconds.values())
+    print(f"{'other':<14} {1000 * other / n:9.1f} {100 * other / total:5.1f}%")
+    figures["other_ms"] = 1000 * other / n
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,49 @@
+"""bench/frame_profile.py and bench/likelihood_bias.py end to end on a tiny budget."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from test_bench_one_step import config_args
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run(script: str, *args: str) -> dict:
+    done = subprocess.run(
+        [sys.executable, str(REPO / "bench" / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=REPO,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_frame_profile_accounts_for_the_frame(tmp_path):
+    (config,) = config_args(tmp_path, {"light": {"refine_particles": 1}})[1:]
+    f = run("frame_profile.py", "--config", config, "--frames", "6", "--out", str(tmp_path / "t"))
+    stages = ["observe", "global", "fingers", "refine"]
+    for stage in stages[1:]:
+        assert f[f"{stage}_evals"] > 0 and f[f"{stage}_us_per_eval"] > 0, (stage, f)
+    # The stages and the rest add up to the frame: nothing is counted twice.
+    assert f["other_ms"] >= 0
+    total = sum(f[f"{s}_ms"] for s in stages) + f["other_ms"]
+    assert abs(total - f["ms_per_frame"]) < 1e-6 * f["ms_per_frame"], f
+    assert 0 < f["mean_px"] < 10, f  # tracked from the truth of frame 0, five frames
+
+
+def test_likelihood_bias_sees_the_inset_move_the_depth_optimum(tmp_path):
+    f = run(
+        "likelihood_bias.py",
+        *("--frames", "7", "--every", "3", "--sequences", "paper", "--insets", "0", "2"),
+        *("--out", str(tmp_path / "t")),
+    )
+    assert f["frames"] == 2  # frames 1 and 4 of 7
+    assert -3 <= f["edge_offset_mean_px"] <= 3
+    # Expecting the edge 2 px inside the outline makes a nearer (larger) hand fit the
+    # same edges: the edge term's depth optimum moves towards the camera.
+    assert f["inset2_edge_depth_argmax_mm"] < f["inset0_edge_depth_argmax_mm"], f
+    assert abs(f["silhouette_depth_argmax_mm"]) <= 6, f
