@@ -49,6 +49,14 @@ class TrackerConfig:
     # "principal" = steps along the local principal directions of those neighbours.
     finger_simplex: str = "samples"
     finger_neighbours: int = 3000  # k nearest samples of Psi around the particle's theta
+    # Beyond the paper: the last finger_wide_simplices of the finger simplices ("samples"
+    # only) draw their vertices from the finger_wide_neighbours nearest samples instead
+    # (0: from all of Psi). A track whose fingers lag behind a fast curl sits far outside
+    # its 3000 nearest samples of the truth (80-140 deg away in 20-D on the paper sequence),
+    # and a few simplices spanning all of Psi let the search jump back (BENCHMARKS.md,
+    # session 15).
+    finger_wide_simplices: int = 0
+    finger_wide_neighbours: int = 0
     finger_step_scale: float = 1.0  # "principal": simplex steps in local standard deviations
     finger_min_step_deg: float = 2.0  # "principal": smallest step
     eps_discrete: float = 1e-3  # Eq. 3 for NM^d (rad^2 summed over vertices)
@@ -201,6 +209,18 @@ class TrackerConfig:
                 "a positive integer",
             )
         check(self.finger_neighbours >= 20, "finger_neighbours", "at least 20")
+        check(
+            integer(self.finger_wide_neighbours)
+            and (self.finger_wide_neighbours == 0 or 20 <= self.finger_wide_neighbours <= 10**9),
+            "finger_wide_neighbours",
+            "0 (all of Psi) or an integer of at least 20",
+        )
+        check(
+            integer(self.finger_wide_simplices)
+            and 0 <= self.finger_wide_simplices <= self.finger_simplices,
+            "finger_wide_simplices",
+            "an integer in [0, finger_simplices]",
+        )
         check(
             integer(self.refine_particles) and 0 <= self.refine_particles <= self.finger_simplices,
             "refine_particles",

@@ -333,7 +333,8 @@ class Tracker:
     def _finger_simplices(self, starts: np.ndarray) -> np.ndarray:
         """(M, 26) -> (M, 21, 20): the importance function of the finger search. Vertex 0
         is the particle's theta; the other 20 are either samples of Psi drawn from its
-        ``finger_neighbours`` nearest ("samples"), or steps along the local principal
+        ``finger_neighbours`` nearest ("samples"; the last ``finger_wide_simplices``
+        from its ``finger_wide_neighbours`` nearest), or steps along the local principal
         directions of that neighbourhood ("principal", Wu et al. [13])."""
         c = self.config
         m = len(starts)
@@ -347,20 +348,12 @@ class Tracker:
         k = min(c.finger_neighbours, psi.size)
         samples = self._psi_samples()
         if c.finger_simplex == "samples":
-            idx = self._wide_neighbours(theta, k)
-            # 20 distinct neighbours per particle, uniformly (a random permutation's head).
-            # argpartition + sorting the 20 picked: the same head as a full argsort
-            # of the k keys (same draws, same track), at a third of the cost.
-            keys = self.rng.random((m, k))
-            pick = (
-                np.argpartition(keys, 19, axis=1)[:, :20]
-                if k > 20
-                else np.tile(np.arange(k), (m, 1))
-            )
-            pick = np.take_along_axis(
-                pick, np.argsort(np.take_along_axis(keys, pick, axis=1), axis=1), axis=1
-            )
-            simplices[:, 1:, :] = samples[np.take_along_axis(idx, pick, axis=1)]
+            wide = min(c.finger_wide_simplices, m)
+            local = m - wide
+            simplices[:local, 1:, :] = self._neighbour_vertices(theta[:local], k)
+            if wide:
+                kw = min(c.finger_wide_neighbours or psi.size, psi.size)
+                simplices[local:, 1:, :] = self._neighbour_vertices(theta[local:], kw)
         else:
             idx, _ = psi.knn(theta, k)
             min_std = np.radians(c.finger_min_step_deg)
@@ -369,6 +362,24 @@ class Tracker:
                 signs = self.rng.choice([-1.0, 1.0], size=20)
                 simplices[i, 1:, :] += (signs * std * c.finger_step_scale)[:, None] * vt
         return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
+
+    def _neighbour_vertices(self, theta: np.ndarray, k: int) -> np.ndarray:
+        """(M, 20) -> (M, 20, 20): for each theta, 20 distinct samples of Psi drawn
+        uniformly from its k nearest (a random permutation's head)."""
+        m = len(theta)
+        if m == 0:
+            return np.empty((0, 20, 20))
+        idx = self._wide_neighbours(theta, k)
+        # argpartition + sorting the 20 picked: the same head as a full argsort of the
+        # k keys (same draws, same track), at a third of the cost.
+        keys = self.rng.random((m, k))
+        pick = (
+            np.argpartition(keys, 19, axis=1)[:, :20] if k > 20 else np.tile(np.arange(k), (m, 1))
+        )
+        pick = np.take_along_axis(
+            pick, np.argsort(np.take_along_axis(keys, pick, axis=1), axis=1), axis=1
+        )
+        return self._psi_samples()[np.take_along_axis(idx, pick, axis=1)]
 
     def _psi_samples(self) -> np.ndarray:
         if self._samples is None:

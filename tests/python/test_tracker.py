@@ -328,6 +328,39 @@ def test_finger_simplices_come_from_the_feasible_neighbourhood(feasible, mode):
             assert set(row) <= set(nearest) and len(set(row)) == 20  # ... distinct, nearby
 
 
+def test_wide_finger_simplices_reach_beyond_the_neighbourhood(feasible):
+    """finger_wide_simplices: the last simplices draw their vertices from the
+    finger_wide_neighbours nearest samples (0: all of Psi), the others from the
+    finger_neighbours nearest (scipy's exact kd-tree says which those are)."""
+    from handtrack.tracker import Tracker
+    from scipy.spatial import cKDTree
+
+    k, wide, m = 200, 2, 6
+    config = TrackerConfig(
+        finger_simplices=m,
+        finger_neighbours=k,
+        finger_wide_simplices=wide,
+    )
+    tracker = Tracker(ht.HandModel(), ht.Camera(320, 240, 300, 300, 160, 120), config, feasible)
+    samples = np.asarray(feasible.samples)
+    starts = np.zeros((m, 26))
+    starts[:, 6:] = samples[[10, 200, 3000, 9000, 10, 200]] + np.radians(1.0)
+    simplices = tracker._finger_simplices(starts)
+    tree = cKDTree(samples)
+    outside = []
+    for i in range(m):
+        d, row = tree.query(simplices[i, 1:])
+        assert np.all(d < 1e-12) and len(set(row)) == 20  # distinct samples of Psi
+        _, nearest = tree.query(starts[i, 6:], k=k)
+        outside.append(len(set(row) - set(nearest)))
+    # k = 200 of ~40k samples: a uniform draw from all of Psi lands outside them.
+    assert outside[: m - wide] == [0] * (m - wide) and min(outside[m - wide :]) >= 15, outside
+    with pytest.raises(ValueError, match="finger_wide_simplices"):
+        TrackerConfig(finger_simplices=4, finger_wide_simplices=5)
+    with pytest.raises(ValueError, match="finger_wide_neighbours"):
+        TrackerConfig(finger_wide_neighbours=10)
+
+
 def test_mcnm_tracks_a_rendered_sequence(sequence, tmp_path, feasible):
     out = run_track(sequence, tmp_path, feasible)
     doc = read_result(out)
