@@ -53,10 +53,10 @@ class TrackerConfig:
     # only) draw their vertices from the finger_wide_neighbours nearest samples instead
     # (0: from all of Psi). A track whose fingers lag behind a fast curl sits far outside
     # its 3000 nearest samples of the truth (80-140 deg away in 20-D on the paper sequence),
-    # and a few simplices spanning all of Psi let the search jump back (BENCHMARKS.md,
-    # session 15).
+    # and a few simplices spanning half of Psi let the search jump back. All of Psi
+    # jumped to wrong fingers more often (palm_rotation; BENCHMARKS.md, session 15).
     finger_wide_simplices: int = 0
-    finger_wide_neighbours: int = 0
+    finger_wide_neighbours: int = 20000
     finger_step_scale: float = 1.0  # "principal": simplex steps in local standard deviations
     finger_min_step_deg: float = 2.0  # "principal": smallest step
     eps_discrete: float = 1e-3  # Eq. 3 for NM^d (rad^2 summed over vertices)

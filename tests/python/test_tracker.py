@@ -340,6 +340,7 @@ def test_wide_finger_simplices_reach_beyond_the_neighbourhood(feasible):
         finger_simplices=m,
         finger_neighbours=k,
         finger_wide_simplices=wide,
+        finger_wide_neighbours=0,
     )
     tracker = Tracker(ht.HandModel(), ht.Camera(320, 240, 300, 300, 160, 120), config, feasible)
     samples = np.asarray(feasible.samples)
