@@ -222,6 +222,11 @@ class TrackerConfig:
             "an integer in [0, finger_simplices]",
         )
         check(
+            self.finger_wide_simplices == 0 or self.finger_simplex == "samples",
+            "finger_wide_simplices",
+            '0 unless finger_simplex is "samples" (wide simplices draw samples of Psi)',
+        )
+        check(
             integer(self.refine_particles) and 0 <= self.refine_particles <= self.finger_simplices,
             "refine_particles",
             "an integer in [0, finger_simplices] (0: no joint refinement)",

@@ -358,6 +358,8 @@ def test_wide_finger_simplices_reach_beyond_the_neighbourhood(feasible):
     assert outside[: m - wide] == [0] * (m - wide) and min(outside[m - wide :]) >= 15, outside
     with pytest.raises(ValueError, match="finger_wide_simplices"):
         TrackerConfig(finger_simplices=4, finger_wide_simplices=5)
+    with pytest.raises(ValueError, match="finger_wide_simplices"):
+        TrackerConfig(finger_simplex="principal", finger_wide_simplices=1)
     with pytest.raises(ValueError, match="finger_wide_neighbours"):
         TrackerConfig(finger_wide_neighbours=10)
 
