@@ -72,11 +72,14 @@ def outer_edge_offsets(tracker, obs, state: np.ndarray, reach: int) -> list[int]
     return out
 
 
-def scan(tracker, obs, states: np.ndarray) -> np.ndarray:
-    c = tracker.config
-    return _core.tracking_log_likelihood(
-        tracker.evaluator, obs, states, c.hidden_samples, 0.0
-    ).ravel()
+def variant(projector, base: TrackerConfig, **fields):
+    """An evaluator of the tracker's likelihood with ``fields`` laid over it."""
+    config = TrackerConfig(likelihood={**base.likelihood, **fields})
+    return _core.HandEvaluator(projector, config.likelihood_config())
+
+
+def scan(evaluator, obs, states: np.ndarray, hidden: str) -> np.ndarray:
+    return _core.tracking_log_likelihood(evaluator, obs, states, hidden, 0.0).ravel()
 
 
 def main() -> None:
@@ -106,32 +109,31 @@ def main() -> None:
         model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
         paths = sorted((seq / "frames").iterdir())
         first = cv2.imread(str(paths[0]))
+        # One observation per frame serves every likelihood variant: the cues do not
+        # depend on the likelihood's parameters.
+        projector = _core.Projector(model, camera, base.projection_config())
+        full = {d: variant(projector, base, edge_inset_px=d) for d in a.insets}
+        edge = {
+            d: variant(projector, base, edge_inset_px=d, silhouette_weight=0.0) for d in a.insets
+        }
+        silhouette = variant(projector, base, edge_weight=0.0)
+        hidden = base.hidden_samples
         for t in range(a.every // 2, len(paths), a.every):
             frame = cv2.imread(str(paths[t]))
             truth = np.clip(np.asarray(gt["frames"][t]["state"]), ht.DOF_LOWER, ht.DOF_UPPER)
+            tr = tracker_at(model, camera, base, feasible, t, first, gt["frames"][0], truth)
+            obs = tr.observe(frame)
             moved = np.repeat(truth[None], len(DEPTH_MM), axis=0)
             moved[:, 5] += DEPTH_MM
             bent = np.repeat(truth[None], len(FLEX_DEG), axis=0)
             bent[:, FLEX] += np.radians(FLEX_DEG)[:, None]
             bent = np.clip(bent, ht.DOF_LOWER, ht.DOF_UPPER)
-            for i, inset in enumerate(a.insets):
-                lik = {**base.likelihood, "edge_inset_px": inset}
-                for target, over in ((None, {}), ("edge", {"silhouette_weight": 0.0})):
-                    cfg = TrackerConfig(likelihood={**lik, **over})
-                    tr = tracker_at(model, camera, cfg, feasible, t, first, gt["frames"][0], truth)
-                    obs = tr.observe(frame)
-                    if target is None:
-                        depth[inset].append(DEPTH_MM[np.argmax(scan(tr, obs, moved))])
-                        flex[inset].append(FLEX_DEG[np.argmax(scan(tr, obs, bent))])
-                        if i == 0:
-                            offsets += outer_edge_offsets(
-                                tr, obs, truth, cfg.likelihood_config().search_px
-                            )
-                    else:
-                        edge_depth[inset].append(DEPTH_MM[np.argmax(scan(tr, obs, moved))])
-            cfg = TrackerConfig(likelihood={**base.likelihood, "edge_weight": 0.0})
-            tr = tracker_at(model, camera, cfg, feasible, t, first, gt["frames"][0], truth)
-            sil_depth.append(DEPTH_MM[np.argmax(scan(tr, tr.observe(frame), moved))])
+            offsets += outer_edge_offsets(tr, obs, truth, base.likelihood_config().search_px)
+            for d in a.insets:
+                depth[d].append(DEPTH_MM[np.argmax(scan(full[d], obs, moved, hidden))])
+                flex[d].append(FLEX_DEG[np.argmax(scan(full[d], obs, bent, hidden))])
+                edge_depth[d].append(DEPTH_MM[np.argmax(scan(edge[d], obs, moved, hidden))])
+            sil_depth.append(DEPTH_MM[np.argmax(scan(silhouette, obs, moved, hidden))])
     o = np.asarray(offsets)
     near = o[np.abs(o) <= 3]
     hist = {int(k): int((o == k).sum()) for k in range(-3, 4)}
