@@ -346,7 +346,6 @@ class Tracker:
             simplices[:, 1:, :] += (signs * np.radians(8.0))[:, :, None] * np.eye(20)
             return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
         k = min(c.finger_neighbours, psi.size)
-        samples = self._psi_samples()
         if c.finger_simplex == "samples":
             wide = min(c.finger_wide_simplices, m)
             local = m - wide
@@ -355,6 +354,7 @@ class Tracker:
                 kw = min(c.finger_wide_neighbours or psi.size, psi.size)
                 simplices[local:, 1:, :] = self._neighbour_vertices(theta[local:], kw)
         else:
+            samples = self._psi_samples()
             idx, _ = psi.knn(theta, k)
             min_std = np.radians(c.finger_min_step_deg)
             for i in range(m):
