@@ -53,8 +53,8 @@ class TrackerConfig:
     # only) draw their vertices from the finger_wide_neighbours nearest samples instead
     # (0: from all of Psi). A track whose fingers lag behind a fast curl sits far outside
     # its 3000 nearest samples of the truth (80-140 deg away in 20-D on the paper sequence),
-    # and a few simplices spanning half of Psi let the search jump back. All of Psi
-    # jumped to wrong fingers more often (palm_rotation; BENCHMARKS.md, session 15).
+    # and a few simplices spanning half of Psi let the search jump back. Drawing from all
+    # of Psi tracked worse (palm_rotation seed 3: 4.00 -> 8.35 px; BENCHMARKS.md, session 15).
     finger_wide_simplices: int = 0
     finger_wide_neighbours: int = 20000
     finger_step_scale: float = 1.0  # "principal": simplex steps in local standard deviations
@@ -122,6 +122,12 @@ class TrackerConfig:
     # and 0.74 the polish made the output worse, at >= 0.78 better; the 25 benchmark
     # tracks range 0.62-0.89.
     polish_min_precision: float = 0.75
+    # Beyond the paper: each reported state averaged with its two neighbours, weights
+    # (1/4, 1/2, 1/4), rotations on SO(3) (handtrack.smoothing). One frame of latency;
+    # the search never sees the smoothed states. Over 25 tracks of paper_one_pass:
+    # 3.87 -> 3.75 px (BENCHMARKS.md, session 16). Applied by handtrack.pipeline.track
+    # (the ``handtrack track`` command); Tracker.step returns the unsmoothed estimate.
+    smooth_output: bool = False
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
     # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
     # in the paper (which favours poses that show more outline).
@@ -265,6 +271,7 @@ class TrackerConfig:
             "use_feasible_space",
             "two_stage",
             "polish_output",
+            "smooth_output",
         ):
             check(isinstance(getattr(self, name), bool), name, "true or false")
         check(

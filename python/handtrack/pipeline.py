@@ -6,7 +6,7 @@ This is what ``handtrack track`` runs; scripts can call :func:`track` directly.
 from __future__ import annotations
 
 import time
-from contextlib import ExitStack
+from contextlib import ExitStack, suppress
 from dataclasses import dataclass
 from itertools import islice
 from pathlib import Path
@@ -21,6 +21,7 @@ from .glove import default_data_dir
 from .io import read_init
 from .model import KEYPOINT_NAMES, Camera
 from .results import AnglesCsvWriter, ResultWriter, frame_record
+from .smoothing import OutputSmoother
 from .tracker import Tracker
 
 
@@ -105,10 +106,6 @@ def track(
     if feasible is None and config.method == "mcnm":
         feasible = load_feasible_space(config, seed=seed)
     tracker = Tracker(fit.model, camera, config, feasible, seed=seed)
-    frames = 0
-    lost = 0
-    quality_sum = 0.0
-    nfev = 0
     interrupted = False
     t0 = time.perf_counter()
     with ExitStack() as stack:
@@ -155,6 +152,44 @@ def track(
                 desc=f"track ({config.method})",
                 dynamic_ncols=True,
             )
+        # smooth_output: each frame goes out one frame late, averaged with its neighbours.
+        smoother = OutputSmoother() if config.smooth_output else None
+        counts = {"frames": 0, "lost": 0, "quality": 0.0, "nfev": 0}
+
+        def emit(index, frame, est, state):
+            writer.write_frame(
+                frame_record(
+                    index,
+                    state,
+                    fit.model,
+                    camera,
+                    est.quality,
+                    est.lost,
+                    extra={
+                        "log_likelihood": round(est.log_likelihood, 4),
+                        "evaluations": est.nfev,
+                        "polished": est.polished,
+                        "smoothed": smoother is not None,
+                    },
+                )
+            )
+            if csv:
+                csv.write_row(index, state, est.quality, est.lost)
+            if bvh:
+                bvh.write_frame(state)
+            if video:
+                video.write(frame, state, text=f"{index}  q={est.quality:.2f}", lost=est.lost)
+            counts["frames"] += 1
+            counts["lost"] += int(est.lost)
+            counts["quality"] += est.quality
+            counts["nfev"] += est.nfev
+            if bar:
+                bar.update(1)
+
+        def release_held_back():
+            for item, state in smoother.flush() if smoother is not None else []:
+                emit(*item, state)
+
         source_iter = iter(source)
         frames_in = read_ahead(islice(source_iter, max_frames))  # max_frames None: all
         try:
@@ -162,43 +197,27 @@ def track(
                 if index == 0:
                     tracker.initialise(frame, fit.state)
                 est = tracker.step(frame)
-                writer.write_frame(
-                    frame_record(
-                        index,
-                        est.state,
-                        fit.model,
-                        camera,
-                        est.quality,
-                        est.lost,
-                        extra={
-                            "log_likelihood": round(est.log_likelihood, 4),
-                            "evaluations": est.nfev,
-                            "polished": est.polished,
-                        },
-                    )
-                )
-                if csv:
-                    csv.write_row(index, est.state, est.quality, est.lost)
-                if bvh:
-                    bvh.write_frame(est.state)
-                if video:
-                    video.write(
-                        frame, est.state, text=f"{index}  q={est.quality:.2f}", lost=est.lost
-                    )
-                frames += 1
-                lost += int(est.lost)
-                quality_sum += est.quality
-                nfev += est.nfev
-                if bar:
-                    bar.update(1)
+                if smoother is None:
+                    emit(index, frame, est, est.state)
+                else:
+                    for item, state in smoother.push((index, frame, est), est.state):
+                        emit(*item, state)
         except KeyboardInterrupt:
             interrupted = True
+        except BaseException:
+            # A frame failed: the finished frame the smoother holds back is still written.
+            with suppress(Exception):
+                release_held_back()
+            raise
         finally:
             # The read in flight finishes before the source's state (truncated) is read.
             frames_in.close()
             source_iter.close()
-            if bar:
-                bar.close()
+        release_held_back()  # the last frame, also of an interrupted run
+        if bar:
+            bar.close()
+        frames, lost, nfev = counts["frames"], counts["lost"], counts["nfev"]
+        quality_sum = counts["quality"]
         if frames == 0 and not interrupted:
             writer.close()
             raise ValueError(f"input: no frames could be read from {input_path}")
