@@ -44,6 +44,13 @@ class TrackerConfig:
     global_step_rot_deg: float = 4.0  # initial simplex size over g
     global_step_trans_mm: float = 6.0
     global_step_depth_mm: float = 12.0
+    # How a simplex's rotation steps (global search, refinement, polish) apply to the
+    # rotation vector r of its start: "rotvec" adds them to r's coordinates, where a
+    # step perpendicular to r turns the hand by only 2 sin(|r|/2) / |r| of it (0.64 at
+    # |r| = pi, the pose of an upright hand facing the camera, where every rendered
+    # sequence lies); "tangent" turns the start's rotation by the step in the camera
+    # frame, the same in every orientation.
+    rotation_steps: str = "rotvec"
     # Initial finger simplex (the importance function): "samples" = 20 samples of Psi drawn
     # from the particle's finger_neighbours nearest (wide exploration along the manifold);
     # "principal" = steps along the local principal directions of those neighbours.
@@ -177,6 +184,11 @@ class TrackerConfig:
 
         check(self.method in ("mcnm", "condensation"), "method", "'mcnm' or 'condensation'")
         check(self.estimate in ("best", "mean"), "estimate", "'best' or 'mean'")
+        check(
+            self.rotation_steps in ("rotvec", "tangent"),
+            "rotation_steps",
+            "'rotvec' or 'tangent'",
+        )
         check(
             self.finger_simplex in ("samples", "principal"),
             "finger_simplex",

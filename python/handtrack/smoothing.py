@@ -18,21 +18,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .model import DOF_LOWER, DOF_UPPER, STATE_DIM
-from .tracker import average_states
+from .tracker import average_states, rotvecs_near
 
 WEIGHTS = np.array([0.25, 0.5, 0.25])
-
-
-def _rotvec_near(rotation: Rotation, reference: np.ndarray) -> np.ndarray:
-    """The rotation vector of ``rotation`` closest to ``reference``: r or its twin
-    r (1 - 2 pi / |r|), the same rotation the other way round. The tracker's own
-    vectors may exceed pi in length, so the output stays continuous with them."""
-    r = rotation.as_rotvec()
-    angle = np.linalg.norm(r)
-    if angle < 1e-12:
-        return r
-    twin = r * (1.0 - 2.0 * np.pi / angle)
-    return twin if np.linalg.norm(twin - reference) < np.linalg.norm(r - reference) else r
 
 
 def smooth_state(previous: np.ndarray, current: np.ndarray, following: np.ndarray) -> np.ndarray:
@@ -41,7 +29,7 @@ def smooth_state(previous: np.ndarray, current: np.ndarray, following: np.ndarra
     if states.shape != (3, STATE_DIM) or not np.all(np.isfinite(states)):
         raise ValueError(f"states: expected three finite ({STATE_DIM},) states")
     out = average_states(states, WEIGHTS)
-    out[0:3] = _rotvec_near(Rotation.from_rotvec(out[0:3]), states[1, 0:3])
+    out[0:3] = rotvecs_near(Rotation.from_rotvec(out[0:3]), states[1, 0:3])[0]
     return np.clip(out, DOF_LOWER, DOF_UPPER)
 
 

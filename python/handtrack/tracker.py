@@ -86,6 +86,19 @@ def track_quality(foreground_px: float, model_px: float, xor_px: float) -> float
     return float(5.0 * precision * recall / (4.0 * precision + recall))
 
 
+def rotvecs_near(rotations: Rotation, reference: np.ndarray) -> np.ndarray:
+    """Rotation vectors (M, 3) of ``rotations``, each the one closest to its row of
+    ``reference`` (M, 3): r or its twin r (1 - 2 pi / |r|), the same rotation the other
+    way round. scipy returns |r| <= pi; the tracker's vectors may be longer (nothing
+    wraps them), and a simplex or an output must stay continuous with them."""
+    r = np.atleast_2d(rotations.as_rotvec())
+    reference = np.atleast_2d(reference)
+    angle = np.linalg.norm(r, axis=1, keepdims=True)
+    twin = r * (1.0 - 2.0 * np.pi / np.maximum(angle, 1e-300))
+    closer = np.linalg.norm(twin - reference, axis=1) < np.linalg.norm(r - reference, axis=1)
+    return np.where((closer & (angle[:, 0] > 1e-12))[:, None], twin, r)
+
+
 def average_states(states: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted mean of states (N, 26): rotations averaged as quaternions (Markley's
     method via scipy), translation and angles arithmetically."""
@@ -299,7 +312,7 @@ class Tracker:
 
     def _global_simplices(self, starts: np.ndarray) -> np.ndarray:
         """(M, 26) -> (M, 7, 6): the "stochastic" NM's simplices over g (Sec. 5)."""
-        return self._random_simplices(starts[:, GLOBAL], self._global_steps())
+        return self._random_simplices(starts[:, GLOBAL], self._global_steps(), rotation=True)
 
     def _global_steps(self) -> np.ndarray:
         c = self.config
@@ -314,20 +327,33 @@ class Tracker:
             c.refine_step_depth_mm,
             c.refine_step_finger_deg,
         )
-        return np.clip(self._random_simplices(starts, steps), DOF_LOWER, DOF_UPPER)
+        return np.clip(self._random_simplices(starts, steps, rotation=True), DOF_LOWER, DOF_UPPER)
 
     def _random_simplices(
-        self, starts: np.ndarray, steps: np.ndarray, rng: np.random.Generator | None = None
+        self,
+        starts: np.ndarray,
+        steps: np.ndarray,
+        rng: np.random.Generator | None = None,
+        rotation: bool = False,
     ) -> np.ndarray:
         """(M, n) starts -> (M, n + 1, n): a randomly rotated right-angled simplex around
         each start, edge i scaled by steps[i] along the rotated axes (drawn from ``rng``,
-        by default the tracker's)."""
+        by default the tracker's). ``rotation``: columns 0-2 are a rotation vector, and
+        with ``rotation_steps`` "tangent" their offsets turn the start's rotation in the
+        camera frame instead of adding to its vector (see TrackerConfig)."""
         m, n = starts.shape
         rng = self.rng if rng is None else rng
         q, r = np.linalg.qr(rng.standard_normal((m, n, n)))
         q *= np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]  # uniform random rotations
+        offsets = np.transpose(q, (0, 2, 1)) * steps
         simplices = np.repeat(starts[:, None, :], n + 1, axis=1)
-        simplices[:, 1:, :] += np.transpose(q, (0, 2, 1)) * steps
+        simplices[:, 1:, :] += offsets
+        if rotation and self.config.rotation_steps == "tangent":
+            start = np.repeat(starts[:, None, 0:3], n, axis=1).reshape(-1, 3)
+            turned = Rotation.from_rotvec(offsets[:, :, 0:3].reshape(-1, 3)) * Rotation.from_rotvec(
+                start
+            )
+            simplices[:, 1:, 0:3] = rotvecs_near(turned, start).reshape(m, n, 3)
         return simplices
 
     def _finger_simplices(self, starts: np.ndarray) -> np.ndarray:
@@ -542,7 +568,7 @@ class Tracker:
         blocks = [(GLOBAL, self._global_steps())] + [(digit, finger_steps) for digit in DIGITS]
         for free, steps in blocks:
             starts = np.repeat(est[None], c.polish_simplices, axis=0)
-            simplices = self._random_simplices(starts[:, free], steps, rng)
+            simplices = self._random_simplices(starts[:, free], steps, rng, rotation=free is GLOBAL)
             simplices = np.clip(simplices, DOF_LOWER[free], DOF_UPPER[free])
             r = self._run(
                 obs,

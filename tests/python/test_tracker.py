@@ -328,6 +328,47 @@ def test_finger_simplices_come_from_the_feasible_neighbourhood(feasible, mode):
             assert set(row) <= set(nearest) and len(set(row)) == 20  # ... distinct, nearby
 
 
+@pytest.mark.parametrize("mode", ["rotvec", "tangent"])
+def test_rotation_steps_turn_the_start_alike_in_every_orientation(feasible, mode):
+    """rotation_steps: with "tangent" each global-simplex vertex's rotation is the start's
+    turned by exactly its step (checked against the same draws in "rotvec" mode, which
+    adds the offsets to the rotation vector), written continuously with the start's
+    vector even past pi; translation steps are the same in both modes."""
+    from handtrack.tracker import Tracker
+
+    model, cam = ht.HandModel(), ht.Camera(320, 240, 300, 300, 160, 120)
+    starts = np.zeros((3, 26))
+    starts[:, 5] = 400
+    starts[:, 0:3] = [[0.0, 0.0, 0.0], [np.pi, 0.0, 0.0], [3.3, 0.4, -0.2]]
+    draws = {}
+    for m in ("rotvec", mode):
+        tracker = Tracker(model, cam, TrackerConfig(rotation_steps=m), feasible, seed=4)
+        draws[m] = tracker._global_simplices(starts)
+    plain, simplices = draws["rotvec"], draws[mode]
+    offsets = plain[:, 1:, 0:3] - starts[:, None, 0:3]  # the drawn rotation steps
+    np.testing.assert_array_equal(simplices[:, 0], starts[:, :6])
+    np.testing.assert_array_equal(simplices[:, 1:, 3:], plain[:, 1:, 3:])
+    start = Rotation.from_rotvec(np.repeat(starts[:, 0:3], 6, axis=0))
+    vertex = Rotation.from_rotvec(simplices[:, 1:, 0:3].reshape(-1, 3))
+    turn = (vertex * start.inv()).as_rotvec()
+    step = offsets.reshape(-1, 3)
+    if mode == "tangent":
+        np.testing.assert_allclose(turn, step, atol=1e-12)
+        # The vertices stay next to the start's vector (no jump to its twin).
+        gap = np.linalg.norm(simplices[:, 1:, 0:3] - starts[:, None, 0:3], axis=2)
+        assert gap.max() < 4 * np.linalg.norm(step, axis=1).max()
+    else:
+        np.testing.assert_array_equal(simplices, plain)
+        # Added to r, a step turns the hand by all of it at r = 0, but at |r| = pi by
+        # between 2 / pi (perpendicular to r) and all of it (along r).
+        ratio = np.linalg.norm(turn, axis=1) / np.linalg.norm(step, axis=1)
+        np.testing.assert_allclose(ratio[:6], 1.0, atol=1e-9)
+        assert np.all(ratio[6:12] > 2 / np.pi - 1e-3) and np.all(ratio[6:12] < 1 + 1e-9)
+        assert ratio[6:12].min() < 0.85
+    with pytest.raises(ValueError, match="rotation_steps"):
+        TrackerConfig(rotation_steps="euler").validate()
+
+
 def test_wide_finger_simplices_reach_beyond_the_neighbourhood(feasible):
     """finger_wide_simplices: the last simplices draw their vertices from the
     finger_wide_neighbours nearest samples (0: all of Psi), the others from the
