@@ -1,10 +1,13 @@
 """Track a video with your own loop, using the library API directly.
 
-    python examples/track_frame_by_frame.py INPUT camera.json init.json [--frames N]
+    python examples/track_frame_by_frame.py INPUT camera.json init.json [--frames N] [--smooth]
 
 INPUT is a video file or a folder of frames; init.json holds frame 0's 21
 keypoints (DESIGN.md). Prints the wrist position and index-finger angles per
 frame; a real application would drive a robot hand or an avatar here.
+--smooth reports each frame one frame late, averaged with its neighbours
+(handtrack.smoothing.OutputSmoother, what ``"smooth_output": true`` does in
+``handtrack track``).
 """
 
 import argparse
@@ -15,6 +18,7 @@ from handtrack.config import TrackerConfig
 from handtrack.frames import FrameSource
 from handtrack.io import read_init
 from handtrack.pipeline import initial_fit, load_feasible_space
+from handtrack.smoothing import OutputSmoother
 from handtrack.tracker import Tracker
 
 
@@ -24,6 +28,7 @@ def main():
     ap.add_argument("camera")
     ap.add_argument("init")
     ap.add_argument("--frames", type=int, default=None)
+    ap.add_argument("--smooth", action="store_true")
     args = ap.parse_args()
 
     camera = ht.Camera.from_json(args.camera)
@@ -31,6 +36,17 @@ def main():
     config = TrackerConfig(max_alternations=1)  # lighter than the paper's default
     tracker = Tracker(fit.model, camera, config, load_feasible_space(config), seed=0)
     index_flex = [ht.DOF_NAMES.index(n) for n in ("index_mcp_flex", "index_pip_flex")]
+    smoother = OutputSmoother() if args.smooth else None
+
+    def report(i, state, est):
+        wrist = state[3:6]
+        angles = np.degrees(state[index_flex])
+        print(
+            f"frame {i:4d}  wrist {np.round(wrist, 1)} mm  index MCP/PIP "
+            f"{angles[0]:5.1f} {angles[1]:5.1f} deg  quality {est.quality:.2f}"
+            f"{'  LOST' if est.lost else ''}{'  (smoothed)' if smoother else ''}"
+        )
+
     with FrameSource(args.input) as frames:
         for i, frame in frames:
             if args.frames is not None and i >= args.frames:
@@ -38,13 +54,13 @@ def main():
             if i == 0:
                 tracker.initialise(frame, fit.state)
             est = tracker.step(frame)
-            wrist = est.state[3:6]
-            angles = np.degrees(est.state[index_flex])
-            print(
-                f"frame {i:4d}  wrist {np.round(wrist, 1)} mm  index MCP/PIP "
-                f"{angles[0]:5.1f} {angles[1]:5.1f} deg  quality {est.quality:.2f}"
-                f"{'  LOST' if est.lost else ''}"
-            )
+            if smoother is None:
+                report(i, est.state, est)
+            else:  # frame i - 1 comes out now, averaged with frames i - 2 and i
+                for (j, e), state in smoother.push((i, est), est.state):
+                    report(j, state, e)
+    for (j, e), state in smoother.flush() if smoother else []:
+        report(j, state, e)  # the last frame
 
 
 if __name__ == "__main__":

@@ -43,6 +43,21 @@ def test_track_frame_by_frame(seq):
         3,
     )
     assert out.count("frame ") == 3 and "wrist" in out
+    smoothed = run(
+        "track_frame_by_frame.py",
+        seq / "frames",
+        seq / "camera.json",
+        seq / "init.json",
+        "--frames",
+        3,
+        "--smooth",
+    )
+    lines = [line for line in smoothed.splitlines() if line.startswith("frame ")]
+    assert [line.split()[1] for line in lines] == ["0", "1", "2"]
+    assert all(line.endswith("(smoothed)") for line in lines)
+    # Frame 1 is the average of frames 0-2: its wrist differs from the raw one.
+    raw = [line for line in out.splitlines() if line.startswith("frame ")]
+    assert lines[1].split("mm")[0] != raw[1].split("mm")[0]
 
 
 def test_build_feasible_space(tmp_path):
