@@ -208,6 +208,8 @@ def track(
             # A frame failed: the finished frame the smoother holds back is still written.
             with suppress(Exception):
                 release_held_back()
+            if bar:
+                bar.close()
             raise
         finally:
             # The read in flight finishes before the source's state (truncated) is read.
