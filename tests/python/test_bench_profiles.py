@@ -1,4 +1,4 @@
-"""bench/frame_profile.py and bench/likelihood_bias.py end to end on a tiny budget."""
+"""bench/frame_profile.py, likelihood_bias.py and track_anatomy.py end to end on a tiny budget."""
 
 import json
 import subprocess
@@ -47,3 +47,18 @@ def test_likelihood_bias_sees_the_inset_move_the_depth_optimum(tmp_path):
     # same edges: the edge term's depth optimum moves towards the camera.
     assert f["inset2_edge_depth_argmax_mm"] < f["inset0_edge_depth_argmax_mm"], f
     assert abs(f["silhouette_depth_argmax_mm"]) <= 6, f
+
+
+def test_track_anatomy_compares_the_estimate_with_the_truth(tmp_path):
+    (config,) = config_args(tmp_path, {"light": {"finger_wide_simplices": 2}})[1:]
+    f = run(
+        "track_anatomy.py",
+        *("--config", config, "--sequence", "paper", "--seed", "0", "--frames", "6"),
+        *("--out", str(tmp_path / "t")),
+    )
+    assert f["frames"] == 6 and 0 < f["mean_px"] < 10, f
+    assert 0 <= f["wide_wins"] <= 6 and 0 <= f["joint_mode_pct"] <= f["truth_better_pct"] <= 100
+    # Near the truth, replacing half of the estimate by the truth's changes its score by
+    # a bounded amount, and the rotation error is a few degrees.
+    assert all(abs(f[k]) < 300 for k in ("true_g_minus_estimate", "true_theta_minus_estimate"))
+    assert len(f["rot_err_rms_deg"]) == 3 and max(f["rot_err_rms_deg"]) < 15, f
