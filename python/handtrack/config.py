@@ -49,7 +49,9 @@ class TrackerConfig:
     # step perpendicular to r turns the hand by only 2 sin(|r|/2) / |r| of it (0.64 at
     # |r| = pi, the pose of an upright hand facing the camera, where every rendered
     # sequence lies); "tangent" turns the start's rotation by the step in the camera
-    # frame, the same in every orientation.
+    # frame, the same in every orientation. configs/paper_one_pass.json: "tangent" with
+    # 3-deg steps, 3.75 -> 3.31 px over 25 tracks (palm_rotation 5.70 -> 3.61); fast.json
+    # got worse with it, and the default was not measured with it (BENCHMARKS.md, session 16).
     rotation_steps: str = "rotvec"
     # Initial finger simplex (the importance function): "samples" = 20 samples of Psi drawn
     # from the particle's finger_neighbours nearest (wide exploration along the manifold);
