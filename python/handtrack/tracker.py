@@ -565,10 +565,11 @@ class Tracker:
         best = _core.tracking_log_likelihood(evaluator, obs, est, c.hidden_samples, hidden_log)[0]
         nfev = 1
         finger_steps = np.full(4, np.radians(c.polish_step_finger_deg))
-        blocks = [(GLOBAL, self._global_steps())] + [(digit, finger_steps) for digit in DIGITS]
-        for free, steps in blocks:
+        blocks = [(GLOBAL, self._global_steps(), True)]  # (free, steps, has a rotation)
+        blocks += [(digit, finger_steps, False) for digit in DIGITS]
+        for free, steps, rotation in blocks:
             starts = np.repeat(est[None], c.polish_simplices, axis=0)
-            simplices = self._random_simplices(starts[:, free], steps, rng, rotation=free is GLOBAL)
+            simplices = self._random_simplices(starts[:, free], steps, rng, rotation=rotation)
             simplices = np.clip(simplices, DOF_LOWER[free], DOF_UPPER[free])
             r = self._run(
                 obs,
