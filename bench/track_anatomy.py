@@ -59,7 +59,9 @@ def main() -> None:
     camera = ht.Camera.from_json(seq / "camera.json")
     fit = initial_fit(read_init(seq / "init.json"), camera)
     gt = read_json(seq / "gt.json")["frames"]
-    tracker = Tracker(fit.model, camera, config, load_feasible_space(config, seed=a.seed), a.seed)
+    # Psi as paper_table.py --seeds builds it (seed 0: it matters only for the synthetic
+    # fallback set, used where no glove recordings are found).
+    tracker = Tracker(fit.model, camera, config, load_feasible_space(config, seed=0), a.seed)
 
     seen = {}  # what the wrapped finger stage saw on this frame
     run = tracker._run
