@@ -15,10 +15,9 @@ frame stand in for their missing neighbour (as ``mode="nearest"`` filters do).
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .model import DOF_LOWER, DOF_UPPER, STATE_DIM
-from .tracker import average_states, rotvecs_near
+from .tracker import average_states
 
 WEIGHTS = np.array([0.25, 0.5, 0.25])
 
@@ -28,8 +27,7 @@ def smooth_state(previous: np.ndarray, current: np.ndarray, following: np.ndarra
     states = np.stack([previous, current, following]).astype(float)
     if states.shape != (3, STATE_DIM) or not np.all(np.isfinite(states)):
         raise ValueError(f"states: expected three finite ({STATE_DIM},) states")
-    out = average_states(states, WEIGHTS)
-    out[0:3] = rotvecs_near(Rotation.from_rotvec(out[0:3]), states[1, 0:3])[0]
+    out = average_states(states, WEIGHTS)  # its rotation vector stays near current's
     return np.clip(out, DOF_LOWER, DOF_UPPER)
 
 

@@ -101,11 +101,14 @@ def rotvecs_near(rotations: Rotation, reference: np.ndarray) -> np.ndarray:
 
 def average_states(states: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted mean of states (N, 26): rotations averaged as quaternions (Markley's
-    method via scipy), translation and angles arithmetically."""
+    method via scipy), translation and angles arithmetically. The mean's rotation
+    vector is the one nearest to the heaviest state's (``rotvecs_near``), so a mean of
+    vectors longer than pi does not flip to the short twin."""
     w = np.asarray(weights, float)
     w = w / w.sum()
     out = np.einsum("n,nd->d", w, states)
-    out[0:3] = Rotation.from_rotvec(states[:, 0:3]).mean(weights=w).as_rotvec()
+    mean = Rotation.from_rotvec(states[:, 0:3]).mean(weights=w)
+    out[0:3] = rotvecs_near(mean, states[int(np.argmax(w)), 0:3])[0]
     return out
 
 
@@ -298,7 +301,8 @@ class Tracker:
         dr = Rotation.from_rotvec(b[0:3]) * Rotation.from_rotvec(a[0:3]).inv()
         dr = Rotation.from_rotvec(d * dr.as_rotvec())
         self.particles[:, 3:6] += dt
-        self.particles[:, 0:3] = (dr * Rotation.from_rotvec(self.particles[:, 0:3])).as_rotvec()
+        turned = dr * Rotation.from_rotvec(self.particles[:, 0:3])
+        self.particles[:, 0:3] = rotvecs_near(turned, self.particles[:, 0:3])
 
     def _estimate(self) -> np.ndarray:
         if self.config.estimate == "best":

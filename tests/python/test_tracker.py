@@ -110,6 +110,21 @@ def test_average_states_averages_rotations_properly():
     assert mean[5] == pytest.approx(450)
 
 
+def test_average_states_keeps_the_rotation_vector_next_to_the_heaviest_state():
+    """The tracker's vectors may be longer than pi (nothing wraps them); the mean's
+    vector is written next to the heaviest state's, not as scipy's short twin."""
+    axis = np.array([0.6, 0.0, 0.8])
+    states = np.zeros((3, 26))
+    states[:, 0:3] = np.radians([[185.0], [190.0], [195.0]]) * axis
+    mean = average_states(states, np.array([0.25, 0.5, 0.25]))
+    np.testing.assert_allclose(mean[0:3], np.radians(190.0) * axis, atol=1e-12)
+    weights = np.array([0.1, 0.2, 0.7])
+    mean = average_states(states, weights)
+    assert np.linalg.norm(mean[0:3] - states[2, 0:3]) < np.radians(6)
+    scipy_mean = Rotation.from_rotvec(states[:, 0:3]).mean(weights=weights)
+    assert (Rotation.from_rotvec(mean[0:3]) * scipy_mean.inv()).magnitude() < 1e-12
+
+
 def test_tracker_likelihood_defaults_survive_a_partial_likelihood_config(tmp_path):
     raw = ht._core.LikelihoodConfig()
     assert not raw.orientation_gating  # the paper's terms
@@ -563,6 +578,24 @@ def test_velocity_prediction_moves_every_particle_by_the_damped_last_motion(feas
     expected[:, :3] = (step * Rotation.from_rotvec(particles[:, :3])).as_rotvec()
     np.testing.assert_allclose(tracker.particles, expected, atol=1e-12)
     np.testing.assert_array_equal(tracker.particles[:, 6:], particles[:, 6:])
+
+
+def test_velocity_prediction_keeps_rotation_vectors_longer_than_pi_continuous(feasible):
+    """A particle at |r| > pi turned by a small prediction stays next to its vector
+    (scipy's as_rotvec alone would flip it to the short twin, 2 pi away in length)."""
+    from handtrack.tracker import Tracker
+
+    cam = ht.Camera(320, 240, 300, 300, 160, 120)
+    tracker = Tracker(ht.HandModel(), cam, TrackerConfig(predict_velocity=True), feasible, seed=2)
+    axis = np.array([0.0, 0.6, 0.8])
+    a, b = np.zeros(26), np.zeros(26)
+    a[:3], b[:3] = np.radians(188.0) * axis, np.radians(190.0) * axis
+    a[5] = b[5] = 450.0
+    particles = np.repeat(b[None], 4, axis=0)
+    tracker.particles, tracker.history = particles.copy(), [a, b]
+    tracker._predict()
+    turned = np.radians(190.0 + 2.0 * tracker.config.velocity_damping) * axis
+    np.testing.assert_allclose(tracker.particles[:, :3], np.repeat(turned[None], 4, 0), atol=1e-9)
 
 
 @pytest.fixture(scope="module")
