@@ -66,6 +66,14 @@ class TrackerConfig:
     # of Psi tracked worse (palm_rotation seed 3: 4.00 -> 8.35 px; BENCHMARKS.md, session 15).
     finger_wide_simplices: int = 0
     finger_wide_neighbours: int = 20000
+    # Beyond the paper: the finger_predicted_simplices local simplices just before the
+    # wide ones ("samples" only) draw their vertices around theta + the last frame-to-
+    # frame change of the search's estimate (vertex 0 stays the particle's theta). A fast
+    # curl moves the truth ~13 deg (20-D) a frame on the paper sequence and the track
+    # falls behind; these simplices look where the fingers are going. Measured and off
+    # everywhere: 5 of paper_one_pass.json's 30 gave 3.39 px / 1.2 % lost against
+    # 3.31 / 0.9 over 25 tracks (BENCHMARKS.md, session 17).
+    finger_predicted_simplices: int = 0
     finger_step_scale: float = 1.0  # "principal": simplex steps in local standard deviations
     finger_min_step_deg: float = 2.0  # "principal": smallest step
     eps_discrete: float = 1e-3  # Eq. 3 for NM^d (rad^2 summed over vertices)
@@ -240,6 +248,19 @@ class TrackerConfig:
             and 0 <= self.finger_wide_simplices <= self.finger_simplices,
             "finger_wide_simplices",
             "an integer in [0, finger_simplices]",
+        )
+        check(
+            integer(self.finger_predicted_simplices)
+            and 0 <= self.finger_predicted_simplices
+            and self.finger_predicted_simplices + self.finger_wide_simplices
+            <= self.finger_simplices,
+            "finger_predicted_simplices",
+            "an integer in [0, finger_simplices - finger_wide_simplices]",
+        )
+        check(
+            self.finger_predicted_simplices == 0 or self.finger_simplex == "samples",
+            "finger_predicted_simplices",
+            '0 unless finger_simplex is "samples"',
         )
         check(
             self.finger_wide_simplices == 0 or self.finger_simplex == "samples",

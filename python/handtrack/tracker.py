@@ -364,7 +364,8 @@ class Tracker:
         """(M, 26) -> (M, 21, 20): the importance function of the finger search. Vertex 0
         is the particle's theta; the other 20 are either samples of Psi drawn from its
         ``finger_neighbours`` nearest ("samples"; the last ``finger_wide_simplices``
-        from its ``finger_wide_neighbours`` nearest), or steps along the local principal
+        from its ``finger_wide_neighbours`` nearest, the ``finger_predicted_simplices``
+        before them around a predicted theta), or steps along the local principal
         directions of that neighbourhood ("principal", Wu et al. [13])."""
         c = self.config
         m = len(starts)
@@ -379,7 +380,7 @@ class Tracker:
         if c.finger_simplex == "samples":
             wide = min(c.finger_wide_simplices, m)
             local = m - wide
-            simplices[:local, 1:, :] = self._neighbour_vertices(theta[:local], k)
+            simplices[:local, 1:, :] = self._neighbour_vertices(self._centres(theta, local), k)
             if wide:
                 kw = min(c.finger_wide_neighbours or psi.size, psi.size)
                 simplices[local:, 1:, :] = self._neighbour_vertices(theta[local:], kw)
@@ -392,6 +393,18 @@ class Tracker:
                 signs = self.rng.choice([-1.0, 1.0], size=20)
                 simplices[i, 1:, :] += (signs * std * c.finger_step_scale)[:, None] * vt
         return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
+
+    def _centres(self, theta: np.ndarray, local: int) -> np.ndarray:
+        """(M, 20) -> (local, 20): where the local finger simplices draw their vertices:
+        each particle's theta, moved for the ``finger_predicted_simplices`` last of them
+        by the search estimate's change over the last frame."""
+        centres = theta[:local].copy()
+        pred = min(self.config.finger_predicted_simplices, local)
+        if pred and len(self.history) >= 2:
+            change = self.history[-1][6:] - self.history[-2][6:]
+            moved = centres[local - pred :] + change
+            centres[local - pred :] = np.clip(moved, DOF_LOWER[6:], DOF_UPPER[6:])
+        return centres
 
     def _neighbour_vertices(self, theta: np.ndarray, k: int) -> np.ndarray:
         """(M, 20) -> (M, 20, 20): for each theta, 20 distinct samples of Psi drawn

@@ -26,6 +26,8 @@ from handtrack.synth import make_sequence
 from handtrack.tracker import average_states
 from scipy.spatial.transform import Rotation
 
+FINGER_LIMITS = (ht.DOF_LOWER[6:], ht.DOF_UPPER[6:])
+
 # A lighter configuration than the paper's, so the suite stays quick.
 FAST = dict(
     finger_simplices=12,
@@ -418,6 +420,51 @@ def test_wide_finger_simplices_reach_beyond_the_neighbourhood(feasible):
         TrackerConfig(finger_simplex="principal", finger_wide_simplices=1)
     with pytest.raises(ValueError, match="finger_wide_neighbours"):
         TrackerConfig(finger_wide_neighbours=10)
+
+
+def test_predicted_finger_simplices_draw_around_the_moved_theta(feasible):
+    """finger_predicted_simplices: the local simplices just before the wide ones draw
+    their vertices from the k nearest samples of theta + the search estimate's last
+    change (scipy's exact kd-tree says which those are); vertex 0 stays theta, the
+    other simplices draw around theta, and without two frames of history nothing moves."""
+    from handtrack.tracker import Tracker
+    from scipy.spatial import cKDTree
+
+    k, pred, wide, m = 200, 2, 1, 6
+    config = TrackerConfig(
+        finger_simplices=m,
+        finger_neighbours=k,
+        finger_predicted_simplices=pred,
+        finger_wide_simplices=wide,
+    )
+    tracker = Tracker(ht.HandModel(), ht.Camera(320, 240, 300, 300, 160, 120), config, feasible)
+    samples = np.asarray(feasible.samples)
+    tree = cKDTree(samples)
+    starts = np.zeros((m, 26))
+    starts[:, 6:] = samples[[10, 200, 3000, 9000, 10, 200]] + np.radians(1.0)
+    change = np.zeros(26)
+    change[6:] = samples[15000] - samples[10]  # far: the two neighbourhoods differ
+    tracker.history = [np.zeros(26), change]
+    simplices = tracker._finger_simplices(starts)
+    local = m - wide
+    for i in range(local):
+        centre = starts[i, 6:] + (change[6:] if i >= local - pred else 0.0)
+        centre = np.clip(centre, ht.DOF_LOWER[6:], ht.DOF_UPPER[6:])
+        _, nearest = tree.query(centre, k=k)
+        d, row = tree.query(simplices[i, 1:])
+        assert np.all(d < 1e-12) and set(row) <= set(nearest), i
+        if i >= local - pred:  # not a draw around theta itself
+            assert not set(row) <= set(tree.query(starts[i, 6:], k=k)[1]), i
+        np.testing.assert_array_equal(simplices[i, 0], np.clip(starts[i, 6:], *FINGER_LIMITS))
+    tracker.history = tracker.history[-1:]
+    unmoved = tracker._finger_simplices(starts)
+    for i in range(local):
+        _, nearest = tree.query(starts[i, 6:], k=k)
+        assert set(tree.query(unmoved[i, 1:])[1]) <= set(nearest), i
+    with pytest.raises(ValueError, match="finger_predicted_simplices"):
+        TrackerConfig(finger_simplices=4, finger_wide_simplices=2, finger_predicted_simplices=3)
+    with pytest.raises(ValueError, match="finger_predicted_simplices"):
+        TrackerConfig(finger_simplex="principal", finger_predicted_simplices=1)
 
 
 def test_mcnm_tracks_a_rendered_sequence(sequence, tmp_path, feasible):
