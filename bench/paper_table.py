@@ -61,7 +61,7 @@ def main() -> None:
     args = ap.parse_args()
     base = json.loads(args.config.read_text()) if args.config else {}
     args.out.mkdir(parents=True, exist_ok=True)
-    feasible = load_feasible_space(TrackerConfig(), seed=args.seed)
+    feasible = load_feasible_space(TrackerConfig(**base), seed=args.seed)  # its glove_data, ...
     seeds = args.seeds or [args.seed]
     rows = {m: [] for m in args.methods}
     for seed in seeds:

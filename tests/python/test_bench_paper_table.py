@@ -39,3 +39,22 @@ def test_paper_table_over_two_seeds(tmp_path):
     assert len(px) == 2
     assert abs(figures["condensation_mean_px"] - np.mean(px)) < 0.01  # printed to 2 decimals
     assert abs(figures["condensation_mean_px_sd_over_seeds"] - np.std(px)) < 0.01
+
+
+def test_paper_table_builds_psi_from_its_config(tmp_path):
+    """Psi follows --config (its glove_data here): a folder with no recordings in it
+    is refused by name, before any sequence is rendered."""
+    empty = tmp_path / "no_gloves"
+    empty.mkdir()
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"glove_data": str(empty)}))
+    run = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "paper_table.py"), "--frames", "3"]
+        + ["--sequences", "paper", "--methods", "mcnm", "--out", str(tmp_path / "t")]
+        + ["--config", str(cfg)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode != 0 and "no_gloves" in run.stderr, run.stderr[-2000:]
+    assert not (tmp_path / "t" / "sequences").exists()
