@@ -8,7 +8,8 @@ Usage: python bench/paper_table.py [--frames 150] [--sequences paper fist ...]
 Per method: mean 2-D keypoint error (px), mean 3-D error (mm), mean joint-angle
 error (deg), lost frames (mean 2-D error > 0.2 x the ground-truth wrist-to-
 middle-MCP length in px), first lost frame, seconds per frame. The last line
-is one JSON object of named figures.
+is one JSON object of named figures (`{method}_paper_lost_frames` is the first
+seed's paper-like sequence; with several seeds `..._per_seed` lists them all).
 
 A tracked sequence is chaotic (once the hand is lost, the rest follows), so
 one seed per cell says little: --seeds renders every sequence once per seed
@@ -142,10 +143,14 @@ def main() -> None:
                 f"{method}_lost_pct_sd_over_seeds": lost_sd,
             }
         )
-        paper = [r for r in rs if r["sequence"] == "paper" and r["seed"] == seeds[0]]
-        if paper:
-            figures[f"{method}_paper_lost_frames"] = paper[0]["lost_frames"]
-            figures[f"{method}_paper_first_lost"] = paper[0]["first_lost"]
+        paper = {r["seed"]: r for r in rs if r["sequence"] == "paper"}
+        if seeds[0] in paper:  # the first seed's, as before there were several
+            figures[f"{method}_paper_lost_frames"] = paper[seeds[0]]["lost_frames"]
+            figures[f"{method}_paper_first_lost"] = paper[seeds[0]]["first_lost"]
+        if len(paper) > 1:
+            figures[f"{method}_paper_lost_frames_per_seed"] = [
+                paper[sd]["lost_frames"] for sd in seeds if sd in paper
+            ]
     print(json.dumps(figures))
 
 

@@ -26,6 +26,11 @@ def test_paper_table_over_two_seeds(tmp_path):
     assert run.returncode == 0, run.stderr[-2000:]
     figures = json.loads(run.stdout.strip().splitlines()[-1])
     assert figures["seeds"] == [0, 1]
+    assert len(figures["condensation_paper_lost_frames_per_seed"]) == 2
+    assert (
+        figures["condensation_paper_lost_frames_per_seed"][0]
+        == (figures["condensation_paper_lost_frames"])
+    )
     per_seed = []
     for name in ("paper_condensation.json", "paper_s1_condensation.json"):
         frames = json.loads((out / name).read_text())["frames"]
