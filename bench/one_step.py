@@ -58,16 +58,21 @@ def tracker_at(model, camera, config, feasible, seed, first_frame, first_gt, sta
 
 def load_configs(ap: argparse.ArgumentParser, paths: list[Path] | None):
     """--config files by their file's stem (no files: the defaults, named "paper"), and
-    Psi per ``glove_data`` setting among them, built once."""
+    Psi per (``glove_data``, ``feasible_dip_coupling``) setting among them, built once."""
     paths = paths or []
     if len({p.stem for p in paths}) < len(paths):
         ap.error("--config files need distinct names: results are keyed by the file's stem")
     configs = {p.stem: TrackerConfig.from_file(p) for p in paths} or {"paper": TrackerConfig()}
     feasible = {}
     for config in configs.values():
-        if config.glove_data not in feasible:
-            feasible[config.glove_data] = load_feasible_space(config, seed=0)
+        if psi_key(config) not in feasible:
+            feasible[psi_key(config)] = load_feasible_space(config, seed=0)
     return configs, feasible
+
+
+def psi_key(config: TrackerConfig) -> tuple:
+    """What Psi depends on in a configuration."""
+    return config.glove_data, config.feasible_dip_coupling
 
 
 def step_errors(seq: Path, config: TrackerConfig, feasible, lag: int, every: int, seed: int):
@@ -122,9 +127,7 @@ def main() -> None:
             rows = [
                 r
                 for seq, seed in sequences
-                for r in step_errors(
-                    seq, config, feasible[config.glove_data], lag, args.every, seed
-                )
+                for r in step_errors(seq, config, feasible[psi_key(config)], lag, args.every, seed)
             ]
             e = np.array([r[0] for r in rows])
             evals = float(np.mean([r[1] for r in rows]))

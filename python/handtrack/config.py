@@ -92,6 +92,14 @@ class TrackerConfig:
     predict_velocity: bool = False  # damped constant-velocity prediction of g (beyond the paper)
     velocity_damping: float = 0.7
     use_feasible_space: bool = True  # False: the "without Psi" ablation (NM^c over theta)
+    # Beyond the paper: > 0 adds to Psi a copy of every glove sample with each finger's
+    # DIP flexion set to this times its PIP flexion (2/3 is the biomechanical coupling);
+    # the recordings' DIP sensors read almost no flexion, so Psi holds no fist
+    # (glove.couple_dip). Recordings only: the synthetic fallback set is left as it is.
+    # Off everywhere: with 2/3 on paper_one_pass.json the fist tracks gained (3.90 ->
+    # 3.65 px) and the glove-driven ones lost (fast_fingers 2.76 -> 3.29), 3.37 px
+    # against 3.09 over 13 tracks (BENCHMARKS.md, session 17).
+    feasible_dip_coupling: float = 0.0
     two_stage: bool = True  # False: the "NM^c only" ablation (continuous search from Psi starts)
     estimate: str = "best"  # "best" particle or weighted "mean" (rotations averaged properly)
     # Beyond the paper: joint refinement. After the alternation, the best
@@ -361,6 +369,11 @@ class TrackerConfig:
             number(self.polish_min_precision) and 0 <= self.polish_min_precision <= 1,
             "polish_min_precision",
             "in [0, 1]",
+        )
+        check(
+            number(self.feasible_dip_coupling) and 0 <= self.feasible_dip_coupling <= 2,
+            "feasible_dip_coupling",
+            "in [0, 2] (0: Psi as recorded)",
         )
         check(
             isinstance(self.polish_likelihood, dict),

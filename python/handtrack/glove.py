@@ -399,6 +399,27 @@ def clean_samples(theta: np.ndarray, source: str = "samples") -> tuple[np.ndarra
     return t[keep], report
 
 
+def couple_dip(theta: np.ndarray, ratio: float = 2.0 / 3.0) -> np.ndarray:
+    """Copies of finger poses (N, 20) with each finger's DIP flexion set to ``ratio``
+    times its PIP flexion (the thumb unchanged), clipped to the limits.
+
+    In an actively flexing finger the DIP joint follows the PIP joint, DIP ~ 2/3 PIP
+    (Rijpkema & Girard 1991), but CyberGlove DIP sensors read little of it: across the
+    four recordings DIP flexion has a median of 1-9 deg and a 99th percentile of 37-67,
+    and only 18 of ~42,700 samples have every PIP above 80 deg with every DIP above 45,
+    so Psi holds almost no fist."""
+    theta = np.asarray(theta, dtype=float)
+    if theta.ndim != 2 or theta.shape[1] != N_FINGER:
+        raise ValueError(f"theta: expected shape (N, {N_FINGER}), got {theta.shape}")
+    if not (np.isfinite(ratio) and 0.0 <= ratio <= 2.0):
+        raise ValueError(f"ratio: expected a number in [0, 2], got {ratio!r}")
+    out = theta.copy()
+    for finger in ("index", "middle", "ring", "pinky"):
+        pip, dip = _dof(f"{finger}_pip_flex"), _dof(f"{finger}_dip_flex")
+        out[:, dip] = ratio * theta[:, pip]
+    return np.clip(out, FINGER_LOWER, FINGER_UPPER)
+
+
 def default_data_dir() -> Path | None:
     """``../shared/data`` next to a development checkout, if it exists."""
     here = Path(__file__).resolve()
@@ -424,6 +445,7 @@ def load_feasible_samples(
     sources: Iterable[str] | None = None,
     synthetic_size: int = 50_000,
     seed: int = 0,
+    dip_coupling: float = 0.0,
 ) -> tuple[np.ndarray, list[CleanReport]]:
     """Psi as a deduplicated, in-limit (N, 20) array and one report per source.
 
@@ -431,6 +453,8 @@ def load_feasible_samples(
     source in ``sources`` (default: all four) is read; with ``data_dir=None`` the
     synthetic generator makes ``synthetic_size`` samples from ``seed`` -- the
     package never needs ../shared. Duplicates across sources are dropped too.
+    ``dip_coupling`` > 0 adds, for every recorded sample, a copy with DIP =
+    dip_coupling x PIP (:func:`couple_dip`).
     """
     if data_dir is None:
         from .synthetic_glove import generate
@@ -458,6 +482,8 @@ def load_feasible_samples(
         reports.append(report)
     if not parts:
         raise ValueError(f"data_dir: {root} holds none of {[SOURCES[s][0] for s in names]}")
+    if dip_coupling > 0:
+        parts.append(couple_dip(np.vstack(parts), dip_coupling))
     theta, merged = clean_samples(np.vstack(parts), "all")
     if merged.duplicates_dropped:
         reports.append(merged)

@@ -65,7 +65,7 @@ def load_feasible_space(config: TrackerConfig, seed: int = 0):
         raise ValueError(f"config: glove_data {data_dir} is not a folder")
     if data_dir is None:
         data_dir = default_data_dir()
-    space, _ = build_feasible_space(data_dir, seed=seed)
+    space, _ = build_feasible_space(data_dir, seed=seed, dip_coupling=config.feasible_dip_coupling)
     return space
 
 

@@ -173,3 +173,50 @@ def test_synthetic_covers_real_better_than_uniform():
     c_syn = synthetic_glove.coverage(real, syn)
     c_uni = synthetic_glove.coverage(real, uni)
     assert c_syn["median_rad"] < 0.85 * c_uni["median_rad"]
+
+
+def test_couple_dip_sets_each_fingers_dip_from_its_pip():
+    """couple_dip: DIP = ratio x PIP for the four fingers (clipped to the limits),
+    every other angle, the thumb's included, unchanged; bad input refused."""
+    rng = np.random.default_rng(3)
+    theta = rng.uniform(glove.FINGER_LOWER, glove.FINGER_UPPER, (50, 20))
+    out = glove.couple_dip(theta, 2.0 / 3.0)
+    expected = theta.copy()
+    for finger in ("index", "middle", "ring", "pinky"):
+        pip, dip = col(f"{finger}_pip_flex"), col(f"{finger}_dip_flex")
+        expected[:, dip] = np.clip(theta[:, pip] * 2 / 3, glove.FINGER_LOWER[dip], None)
+        expected[:, dip] = np.minimum(expected[:, dip], glove.FINGER_UPPER[dip])
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-15)
+    changed = np.flatnonzero((out != theta).any(axis=0))
+    assert {glove.FINGER_DOF_NAMES[i] for i in changed} <= {
+        f"{f}_dip_flex" for f in ("index", "middle", "ring", "pinky")
+    }
+    assert np.all(glove.couple_dip(theta, 2.0) <= glove.FINGER_UPPER)  # clipped
+    with pytest.raises(ValueError, match="theta"):
+        glove.couple_dip(theta[:, :19])
+    with pytest.raises(ValueError, match="ratio"):
+        glove.couple_dip(theta, float("nan"))
+
+
+FINGERS = ("index", "middle", "ring", "pinky")
+PIP = [col(f"{f}_pip_flex") for f in FINGERS]
+DIP = [col(f"{f}_dip_flex") for f in FINGERS]
+
+
+@needs_data
+def test_dip_coupling_adds_fists_to_the_recordings():
+    """load_feasible_samples(dip_coupling=2/3): the recordings first, in order, then
+    their coupled copies; the recordings hold almost no fist (every PIP > 80 deg with
+    every DIP > 45 deg: 18 of ~42,700), the coupled set over ten times as many (339)."""
+    plain, _ = glove.load_feasible_samples(DATA)
+    coupled, _ = glove.load_feasible_samples(DATA, dip_coupling=2.0 / 3.0)
+    np.testing.assert_array_equal(coupled[: len(plain)], plain)
+    extra = coupled[len(plain) :]
+    expected = np.minimum(extra[:, PIP] * 2 / 3, glove.FINGER_UPPER[DIP])
+    np.testing.assert_allclose(extra[:, DIP], expected, rtol=0, atol=1e-15)
+    assert len(np.unique(coupled, axis=0)) == len(coupled)
+
+    def fists(t):
+        return int(((t[:, PIP] > 80 * DEG).all(1) & (t[:, DIP] > 45 * DEG).all(1)).sum())
+
+    assert fists(plain) < 50 and fists(coupled) >= 10 * fists(plain), (fists(plain), fists(coupled))

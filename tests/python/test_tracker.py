@@ -172,6 +172,9 @@ def test_config_from_file_errors(tmp_path):
     p.write_text('{"likelihood": {"nope": 1}}')
     with pytest.raises(ValueError, match="nope"):
         TrackerConfig.from_file(p)
+    p.write_text('{"feasible_dip_coupling": -0.5}')
+    with pytest.raises(ValueError, match="feasible_dip_coupling"):
+        TrackerConfig.from_file(p)
     p.write_text('{"method": "mcnm", "finger_simplices": 7}')
     assert TrackerConfig.from_file(p).finger_simplices == 7
 
