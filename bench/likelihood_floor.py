@@ -46,7 +46,7 @@ from handtrack import _core
 from handtrack.config import dof_scales
 from handtrack.io import read_json
 from handtrack.tracker import ALL, Tracker
-from one_step import load_configs, tracker_at  # this script's folder is on sys.path
+from one_step import load_configs, psi_key, tracker_at  # this script's folder is on sys.path
 from paper_table import rendered_sequence
 
 # Simplex steps of the polish (rad, mm): small, so that it stays in the truth's basin
@@ -98,7 +98,7 @@ def frame_rows(seq: Path, configs: dict, feasible: dict, every: int, seed: int):
                 model,
                 camera,
                 config,
-                feasible[config.glove_data],
+                feasible[psi_key(config)],
                 seed + t,
                 first,
                 gt["frames"][0],
