@@ -149,10 +149,11 @@ class TrackerConfig:
     polish_min_precision: float = 0.75
     # Beyond the paper: each reported state averaged with its two neighbours, weights
     # (1/4, 1/2, 1/4), rotations on SO(3) (handtrack.smoothing). One frame of latency;
-    # the search never sees the smoothed states. Over 25 tracks of paper_one_pass:
-    # 3.87 -> 3.75 px (BENCHMARKS.md, session 16). Applied by handtrack.pipeline.track
-    # (the ``handtrack track`` command); Tracker.step returns the unsmoothed estimate.
-    smooth_output: bool = False
+    # the search never sees the smoothed states. Over 25 tracks: paper_one_pass 3.87 ->
+    # 3.75 px (BENCHMARKS.md, session 16), these defaults 4.25 -> 4.05 px, better in 25
+    # of 25 (session 17). Applied by handtrack.pipeline.track (the ``handtrack track``
+    # command); Tracker.step returns the unsmoothed estimate.
+    smooth_output: bool = True
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
     # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
     # in the paper (which favours poses that show more outline).

@@ -92,7 +92,7 @@ def _states(path):
 
 
 def test_pipeline_smooths_the_output_only(sequence, tmp_path, feasible):  # noqa: F811
-    raw = _states(run_track(sequence, tmp_path, feasible, "raw.json"))
+    raw = _states(run_track(sequence, tmp_path, feasible, "raw.json", smooth_output=False))
     out = run_track(sequence, tmp_path, feasible, "smooth.json", smooth_output=True)
     doc = read_result(out)
     smooth = _states(out)
@@ -111,7 +111,7 @@ def test_an_interrupted_smoothed_run_keeps_every_finished_frame(
     feasible,  # noqa: F811
     monkeypatch,
 ):
-    raw = _states(run_track(sequence, tmp_path, feasible, "raw.json"))
+    raw = _states(run_track(sequence, tmp_path, feasible, "raw.json", smooth_output=False))
     step = Tracker.step
     calls = {"n": 0}
 
