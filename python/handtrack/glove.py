@@ -399,6 +399,11 @@ def clean_samples(theta: np.ndarray, source: str = "samples") -> tuple[np.ndarra
     return t[keep], report
 
 
+def _check_dip_ratio(ratio, name: str) -> None:
+    if not (np.isfinite(ratio) and 0.0 <= ratio <= 2.0):
+        raise ValueError(f"{name}: expected a number in [0, 2], got {ratio!r}")
+
+
 def couple_dip(theta: np.ndarray, ratio: float = 2.0 / 3.0) -> np.ndarray:
     """Copies of finger poses (N, 20) with each finger's DIP flexion set to ``ratio``
     times its PIP flexion (the thumb unchanged), clipped to the limits.
@@ -411,8 +416,7 @@ def couple_dip(theta: np.ndarray, ratio: float = 2.0 / 3.0) -> np.ndarray:
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 2 or theta.shape[1] != N_FINGER:
         raise ValueError(f"theta: expected shape (N, {N_FINGER}), got {theta.shape}")
-    if not (np.isfinite(ratio) and 0.0 <= ratio <= 2.0):
-        raise ValueError(f"ratio: expected a number in [0, 2], got {ratio!r}")
+    _check_dip_ratio(ratio, "ratio")
     out = theta.copy()
     for finger in ("index", "middle", "ring", "pinky"):
         pip, dip = _dof(f"{finger}_pip_flex"), _dof(f"{finger}_dip_flex")
@@ -456,6 +460,7 @@ def load_feasible_samples(
     ``dip_coupling`` > 0 adds, for every recorded sample, a copy with DIP =
     dip_coupling x PIP (:func:`couple_dip`).
     """
+    _check_dip_ratio(dip_coupling, "dip_coupling")  # 0 (off) included
     if data_dir is None:
         from .synthetic_glove import generate
 

@@ -175,6 +175,11 @@ def test_synthetic_covers_real_better_than_uniform():
     assert c_syn["median_rad"] < 0.85 * c_uni["median_rad"]
 
 
+FINGERS = ("index", "middle", "ring", "pinky")
+PIP = [col(f"{f}_pip_flex") for f in FINGERS]
+DIP = [col(f"{f}_dip_flex") for f in FINGERS]
+
+
 def test_couple_dip_sets_each_fingers_dip_from_its_pip():
     """couple_dip: DIP = ratio x PIP for the four fingers (clipped to the limits),
     every other angle, the thumb's included, unchanged; bad input refused."""
@@ -182,25 +187,19 @@ def test_couple_dip_sets_each_fingers_dip_from_its_pip():
     theta = rng.uniform(glove.FINGER_LOWER, glove.FINGER_UPPER, (50, 20))
     out = glove.couple_dip(theta, 2.0 / 3.0)
     expected = theta.copy()
-    for finger in ("index", "middle", "ring", "pinky"):
-        pip, dip = col(f"{finger}_pip_flex"), col(f"{finger}_dip_flex")
-        expected[:, dip] = np.clip(theta[:, pip] * 2 / 3, glove.FINGER_LOWER[dip], None)
-        expected[:, dip] = np.minimum(expected[:, dip], glove.FINGER_UPPER[dip])
+    expected[:, DIP] = np.clip(
+        theta[:, PIP] * 2 / 3, glove.FINGER_LOWER[DIP], glove.FINGER_UPPER[DIP]
+    )
     np.testing.assert_allclose(out, expected, rtol=0, atol=1e-15)
     changed = np.flatnonzero((out != theta).any(axis=0))
-    assert {glove.FINGER_DOF_NAMES[i] for i in changed} <= {
-        f"{f}_dip_flex" for f in ("index", "middle", "ring", "pinky")
-    }
+    assert {glove.FINGER_DOF_NAMES[i] for i in changed} <= {f"{f}_dip_flex" for f in FINGERS}
     assert np.all(glove.couple_dip(theta, 2.0) <= glove.FINGER_UPPER)  # clipped
     with pytest.raises(ValueError, match="theta"):
         glove.couple_dip(theta[:, :19])
     with pytest.raises(ValueError, match="ratio"):
         glove.couple_dip(theta, float("nan"))
-
-
-FINGERS = ("index", "middle", "ring", "pinky")
-PIP = [col(f"{f}_pip_flex") for f in FINGERS]
-DIP = [col(f"{f}_dip_flex") for f in FINGERS]
+    with pytest.raises(ValueError, match="dip_coupling"):  # refused, not ignored
+        glove.load_feasible_samples(None, synthetic_size=10, dip_coupling=-0.5)
 
 
 @needs_data
