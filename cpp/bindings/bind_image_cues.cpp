@@ -1,6 +1,7 @@
 // Python bindings of image_cues.hpp: CueConfig, SkinModel,
 // BackgroundSubtractor, Observation. Conversion and GIL handling only.
 #include <algorithm>
+#include <cmath>
 #include <memory>
 #include <optional>
 #include <string>
@@ -202,6 +203,16 @@ void bind_image_cues(py::module_& m) {
       .def_readonly("pad_px", &Observation::pad_px)
       .def_readonly("has_orientation", &Observation::has_orientation)
       .def_readonly("foreground_count", &Observation::foreground_count)
+      .def_property(
+          "reference_area_px", [](const Observation& o) { return o.reference_area_px; },
+          [](Observation& o, double v) {
+            if (!std::isfinite(v) || v < 0)
+              throw py::value_error(
+                  "reference_area_px: expected a finite value >= 0 (0 = |F|), got " +
+                  std::to_string(v));
+            o.reference_area_px = v;
+          },
+          "area (px) the relative silhouette term divides the XOR by; 0 = the foreground's")
       .def_property_readonly(
           "edges", [](const Observation& o) { return mat_to_array(o.edges()); },
           "0/1 uint8 edge map (H, W) (a copy)")

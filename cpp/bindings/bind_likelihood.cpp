@@ -109,8 +109,10 @@ void bind_likelihood(py::module_& m) {
                                                   "orientation_gating",
                                                   "orientation_tolerance_rad",
                                                   "sigma_s",
+                                                  "silhouette_linear",
                                                   "silhouette_relative",
                                                   "silhouette_min_area_px",
+                                                  "silhouette_uncovered_weight",
                                                   "edge_weight",
                                                   "silhouette_weight"};
   py::class_<LikelihoodConfig>(m, "LikelihoodConfig",
@@ -131,10 +133,14 @@ void bind_likelihood(py::module_& m) {
                      "gating tolerance (rad), sign-insensitive")
       .def_readwrite("sigma_s", &LikelihoodConfig::sigma_s,
                      "silhouette sigma: fraction of |F| if silhouette_relative, else px")
+      .def_readwrite("silhouette_linear", &LikelihoodConfig::silhouette_linear,
+                     "log p_s = -A / sigma_s instead of -(A / sigma_s)^2 / 2 (beyond the paper)")
       .def_readwrite("silhouette_relative", &LikelihoodConfig::silhouette_relative,
                      "measure the XOR area as a fraction of the observed foreground area")
       .def_readwrite("silhouette_min_area_px", &LikelihoodConfig::silhouette_min_area_px,
                      "floor of |F| in the relative mode (px)")
+      .def_readwrite("silhouette_uncovered_weight", &LikelihoodConfig::silhouette_uncovered_weight,
+                     "w: A = |M minus F| + w |F minus M| (1 = the XOR; beyond the paper)")
       .def_readwrite("edge_weight", &LikelihoodConfig::edge_weight)
       .def_readwrite("silhouette_weight", &LikelihoodConfig::silhouette_weight)
       .def("validate", [](const LikelihoodConfig& c) { validate(c); })

@@ -138,6 +138,9 @@ void validate(const LikelihoodConfig& c) {
   require_finite_positive(c.sigma_s, "sigma_s");
   require(std::isfinite(c.silhouette_min_area_px) && c.silhouette_min_area_px >= 1,
           "silhouette_min_area_px", ">= 1", std::to_string(c.silhouette_min_area_px));
+  require(std::isfinite(c.silhouette_uncovered_weight) && c.silhouette_uncovered_weight >= 0,
+          "silhouette_uncovered_weight", "a finite value >= 0",
+          std::to_string(c.silhouette_uncovered_weight));
   require(std::isfinite(c.edge_weight) && c.edge_weight >= 0, "edge_weight", "a finite value >= 0",
           std::to_string(c.edge_weight));
   require(std::isfinite(c.silhouette_weight) && c.silhouette_weight >= 0, "silhouette_weight",
@@ -206,18 +209,28 @@ int64_t xor_count(const Observation& obs, const RowSpan* spans, int count) noexc
   return xor_area(obs, spans, count).xor_px;
 }
 
-double silhouette_log_from_xor(const Observation& obs, int64_t xor_px,
+double silhouette_log_from_xor(const Observation& obs, int64_t xor_px, int64_t model_px,
                                const LikelihoodModel& model) noexcept {
   const LikelihoodConfig& c = model.config();
   double a = double(xor_px);
-  if (c.silhouette_relative) a /= std::max(double(obs.foreground_count), c.silhouette_min_area_px);
+  if (c.silhouette_uncovered_weight != 1.0) {
+    // |F xor M| = |M \ F| + |F \ M| and |M| - |F| = |M \ F| - |F \ M|.
+    const int64_t uncovered2 = xor_px - (model_px - obs.foreground_count);  // 2 |F \ M|
+    a = 0.5 * double(2 * xor_px - uncovered2) + 0.5 * c.silhouette_uncovered_weight * uncovered2;
+  }
+  if (c.silhouette_relative)
+    a /= obs.reference_area_px > 0
+             ? obs.reference_area_px
+             : std::max(double(obs.foreground_count), c.silhouette_min_area_px);
   const double r = a / c.sigma_s;
+  if (c.silhouette_linear) return -r;
   return -0.5 * r * r;  // log of p_s = exp(-A² / 2σ_s²), Sec. 5
 }
 
 double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, int count,
                                  const LikelihoodModel& model) noexcept {
-  return silhouette_log_from_xor(obs, xor_count(obs, spans, count), model);
+  const XorArea area = xor_area(obs, spans, count);
+  return silhouette_log_from_xor(obs, area.xor_px, area.model_px, model);
 }
 
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
@@ -230,7 +243,7 @@ LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* sampl
   parts.visible_samples = edge.visible;
   parts.xor_px = area.xor_px;
   parts.model_area_px = area.model_px;
-  parts.silhouette_log = silhouette_log_from_xor(obs, area.xor_px, model);
+  parts.silhouette_log = silhouette_log_from_xor(obs, area.xor_px, area.model_px, model);
   // Eq. 5 in log space: log p = log p_s + Σ_k log p_k (with optional weights).
   parts.log_likelihood = model.config().edge_weight * parts.edge_log +
                          model.config().silhouette_weight * parts.silhouette_log;

@@ -176,6 +176,15 @@ class TrackerConfig:
     foreground_roi_margin_px: float = (
         30.0  # foreground kept this close to the last estimate (0: all)
     )
+    # What the relative silhouette term divides the XOR area by: "foreground" = the
+    # frame's foreground area |F| (the default); "estimate" = the last estimate's model
+    # area, which skin-coloured clutter in F does not inflate (beyond the paper). Measured
+    # with "likelihood": {"silhouette_linear": true, "sigma_s": 0.00625}: on the four
+    # tracks whose foreground is mostly clutter (paper seeds 3, 6, 9, fast_fingers seed 4)
+    # 3.50 / 10.85 / 3.48 / 2.74 -> 4.68 / 4.66 / 5.85 / 3.69 px, better only where the
+    # track was lost; 8 clean tracks got worse (3.08 -> 3.60 px, better in 3). Off
+    # (BENCHMARKS.md, session 18).
+    silhouette_reference: str = "foreground"
     # LikelihoodConfig fields, over TRACKER_LIKELIHOOD_DEFAULTS (a field left out keeps
     # the tracker's default, not LikelihoodConfig's).
     likelihood: dict = field(default_factory=lambda: dict(TRACKER_LIKELIHOOD_DEFAULTS))
@@ -214,6 +223,11 @@ class TrackerConfig:
             "'samples' or 'principal'",
         )
         check(self.foreground in ("skin", "mog2"), "foreground", "'skin' or 'mog2'")
+        check(
+            self.silhouette_reference in ("foreground", "estimate"),
+            "silhouette_reference",
+            "'foreground' or 'estimate'",
+        )
         check(
             self.hidden_samples in ("mean", "constant", "drop"),
             "hidden_samples",

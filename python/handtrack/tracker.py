@@ -203,7 +203,12 @@ class Tracker:
                 max(0, int(x0 - margin)) : min(w, int(x1 + margin) + 1),
             ] = 1
             fg = fg * roi
-        return _core.Observation.from_frame(frame, foreground=fg, config=self.cues)
+        obs = _core.Observation.from_frame(frame, foreground=fg, config=self.cues)
+        if self.config.silhouette_reference == "estimate" and self.history:
+            obs.reference_area_px = max(
+                self.evaluator.parts(obs, self.history[-1]).model_area_px, 1
+            )
+        return obs
 
     def _bbox(self, state: np.ndarray) -> tuple[float, float, float, float]:
         pts = np.vstack([p for p in self.projector.outlines(state) if len(p)])

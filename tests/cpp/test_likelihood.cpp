@@ -211,6 +211,17 @@ TEST(Likelihood, LogLikelihoodCombinesBothTerms) {
   EXPECT_DOUBLE_EQ(
       silhouette_log_likelihood(obs, spans.data(), int(spans.size()), LikelihoodModel(c)),
       -0.5 * r * r);
+
+  // The linear form, and the XOR's two halves weighed apart: |M \ F| + w |F \ M|,
+  // the halves counted from the masks.
+  const int64_t on_background = cv::countNonZero((m != 0) & (f == 0));
+  const int64_t uncovered = cv::countNonZero((f != 0) & (m == 0));
+  ASSERT_EQ(on_background + uncovered, xr);
+  c.silhouette_linear = true;
+  c.silhouette_uncovered_weight = 0.3;
+  EXPECT_DOUBLE_EQ(
+      silhouette_log_likelihood(obs, spans.data(), int(spans.size()), LikelihoodModel(c)),
+      -(double(on_background) + 0.3 * double(uncovered)) / 500.0);
 }
 
 TEST(Likelihood, ManySamplesDoNotOverflow) {

@@ -369,6 +369,7 @@ def test_cli_init_keypoints_outside_the_image(seq, tmp_path):
         ({"circle_tolerance_px": -0.5}, "circle_tolerance_px"),
         ({"lost_quality": 2}, "lost_quality"),
         ({"method": "magic"}, "method"),
+        ({"silhouette_reference": "hull"}, "silhouette_reference"),
         ({"likelihood": {"sigma_e_px": -1}}, "sigma_e_px"),
         ({"cues": {"nope": 1}}, "nope"),
         ({"finger_simplices": "many"}, "finger_simplices"),

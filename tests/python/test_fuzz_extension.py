@@ -420,8 +420,10 @@ LIK_FIELDS = {
     "orientation_gating": st.booleans(),
     "orientation_tolerance_rad": WILD_FLOATS,
     "sigma_s": WILD_FLOATS,
+    "silhouette_linear": st.booleans(),
     "silhouette_relative": st.booleans(),
     "silhouette_min_area_px": WILD_FLOATS,
+    "silhouette_uncovered_weight": WILD_FLOATS,
     "edge_weight": WILD_FLOATS,
     "silhouette_weight": WILD_FLOATS,
 }

@@ -105,6 +105,52 @@ def test_silhouette_log_likelihood_is_the_paper_form():
     assert _core.silhouette_log_likelihood(obs, model, cfg) == pytest.approx(expected, rel=1e-12)
 
 
+def test_silhouette_linear_form_and_reference_area():
+    # log p_s = -A / sigma_s, A = XOR / reference area (|F| unless the observation names one).
+    rng = np.random.default_rng(3)
+    fg = (rng.random((50, 40)) < 0.3).astype(np.uint8)
+    model = rng.random((50, 40)) < 0.3
+    obs = _core.Observation.from_maps(np.zeros_like(fg), fg)
+    a_xor = np.count_nonzero(fg.astype(bool) ^ model)
+    lin = _core.LikelihoodConfig(sigma_s=0.2, silhouette_linear=True)
+    sq = _core.LikelihoodConfig(sigma_s=0.2)
+    assert obs.reference_area_px == 0.0
+    got = _core.silhouette_log_likelihood(obs, model, lin)
+    assert got == pytest.approx(-a_xor / np.count_nonzero(fg) / 0.2, rel=1e-12)
+    obs.reference_area_px = 123.0
+    got = _core.silhouette_log_likelihood(obs, model, lin)
+    assert got == pytest.approx(-a_xor / 123.0 / 0.2, rel=1e-12)
+    got = _core.silhouette_log_likelihood(obs, model, sq)
+    assert got == pytest.approx(-0.5 * (a_xor / 123.0 / 0.2) ** 2, rel=1e-12)
+    px = _core.LikelihoodConfig(sigma_s=300.0, silhouette_relative=False, silhouette_linear=True)
+    assert _core.silhouette_log_likelihood(obs, model, px) == pytest.approx(-a_xor / 300.0)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="reference_area_px"):
+            obs.reference_area_px = bad
+    assert obs.reference_area_px == 123.0
+
+
+@pytest.mark.parametrize("w", [0.0, 0.3, 1.0, 2.5])
+def test_silhouette_uncovered_weight_weighs_the_two_halves_of_the_xor(w):
+    # A = |M minus F| + w |F minus M|, counted directly in numpy.
+    rng = np.random.default_rng(2)
+    fg = (rng.random((50, 40)) < 0.3).astype(np.uint8)
+    model = rng.random((50, 40)) < 0.45  # a model larger than the foreground: halves differ
+    obs = _core.Observation.from_maps(np.zeros_like(fg), fg)
+    on_background = np.count_nonzero(model & ~fg.astype(bool))
+    uncovered = np.count_nonzero(fg.astype(bool) & ~model)
+    assert on_background != uncovered
+    area = on_background + w * uncovered
+    cfg = _core.LikelihoodConfig(
+        sigma_s=300.0, silhouette_relative=False, silhouette_uncovered_weight=w
+    )
+    expected = -0.5 * (area / 300.0) ** 2
+    assert _core.silhouette_log_likelihood(obs, model, cfg) == pytest.approx(expected, rel=1e-12)
+    cfg = _core.LikelihoodConfig(sigma_s=0.2, silhouette_uncovered_weight=w)
+    expected = -0.5 * (area / np.count_nonzero(fg) / 0.2) ** 2
+    assert _core.silhouette_log_likelihood(obs, model, cfg) == pytest.approx(expected, rel=1e-12)
+
+
 # ---- Edge term ----
 
 
@@ -272,7 +318,13 @@ def test_config_fields_are_settable_and_validated():
         _core.LikelihoodConfig(bogus=1)
     obs = _core.Observation.from_maps(np.zeros((5, 5), np.uint8), np.zeros((5, 5), np.uint8))
     pts, nrm = np.zeros((1, 2)), np.array([[1.0, 0.0]])
-    for field, value in [("sigma_e_px", 0.0), ("q", 1.5), ("search_px", 65), ("sigma_s", -1.0)]:
+    for field, value in [
+        ("sigma_e_px", 0.0),
+        ("q", 1.5),
+        ("search_px", 65),
+        ("sigma_s", -1.0),
+        ("silhouette_uncovered_weight", -0.5),
+    ]:
         with pytest.raises(ValueError, match=field):
             _core.edge_log_likelihood(obs, pts, nrm, None, _core.LikelihoodConfig(**{field: value}))
 

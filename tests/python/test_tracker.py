@@ -229,6 +229,35 @@ def test_quality_flags_a_model_moved_off_the_hand(sequence, feasible):
     assert q[0] > 0.5 > q[1] and q[0] - q[1] > 0.2, q
 
 
+def test_silhouette_reference_estimate_divides_by_the_last_estimates_area(sequence, feasible):
+    """silhouette_reference "estimate": each observation divides the XOR by the model
+    area of the last estimate (counted here from the projector's rasterised mask), so
+    foreground clutter leaves the silhouette term's scale alone; "foreground" leaves
+    it at 0 = |F|."""
+    import cv2
+    from handtrack.io import read_init
+    from handtrack.pipeline import initial_fit
+    from handtrack.tracker import Tracker
+
+    cam = ht.Camera.from_json(sequence / "camera.json")
+    fit = initial_fit(read_init(sequence / "init.json"), cam)
+    frame = cv2.imread(str(sorted((sequence / "frames").iterdir())[0]))
+    areas = {}
+    for ref in ("foreground", "estimate"):
+        config = TrackerConfig(silhouette_reference=ref, likelihood={"silhouette_linear": True})
+        tracker = Tracker(fit.model, cam, config, feasible, seed=0)
+        tracker.initialise(frame, fit.state)
+        obs = tracker.observe(frame)
+        areas[ref] = obs.reference_area_px
+        parts = tracker.evaluator.parts(obs, fit.state)
+        denominator = areas[ref] if ref == "estimate" else obs.foreground_count
+        expected = -parts.xor_px / denominator / config.likelihood_config().sigma_s
+        assert parts.silhouette_log == pytest.approx(expected, rel=1e-12)
+    mask_px = np.count_nonzero(tracker.projector.silhouette(fit.state))
+    assert areas["foreground"] == 0.0
+    assert abs(areas["estimate"] - mask_px) <= 0.02 * mask_px, (areas, mask_px)
+
+
 def test_joint_refinement_improves_only_the_best_particles(sequence, feasible):
     """refine_particles: the best particles, moved off the true pose in depth and in the
     fingers together (the coupling the alternation cannot follow), score clearly better

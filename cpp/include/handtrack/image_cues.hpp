@@ -114,6 +114,10 @@ struct Observation {
   cv::Mat foreground;            // CV_8U 0/1, height x width
   std::vector<int32_t> row_prefix;
   int64_t foreground_count = 0;
+  // The area the relative silhouette term measures the XOR against (px);
+  // 0 = |F|. A tracker can set the hand's expected area here, so that
+  // skin-coloured clutter in F does not weaken the term (Likelihood).
+  double reference_area_px = 0.0;
 
   // Edge map from the frame (blur, Sobel, Canny); the foreground is given
   // (nonzero = foreground), e.g. from SkinModel::classify or a background

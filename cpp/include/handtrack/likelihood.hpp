@@ -44,9 +44,22 @@ struct LikelihoodConfig {
   // σ_s' = σ_s |F| px, while σ_s stays meaningful across hand sizes.
   // (Dividing by the model's area instead would reward larger hypotheses.)
   // Otherwise A = A_xor in pixels and σ_s is in pixels.
+  // silhouette_linear: log p_s = -A / σ_s instead (every XOR pixel costs the
+  // same, as in a per-pixel Bernoulli model; beyond the paper). Under the
+  // square the cost of one more pixel grows with A, so clutter that no pose
+  // can cover makes every pixel near the hand dearer.
+  // Observation::reference_area_px, if set, replaces |F| in the relative A.
   double sigma_s = 0.025;
+  bool silhouette_linear = false;
   bool silhouette_relative = true;
   double silhouette_min_area_px = 100.0;
+  // w: A = |M \ F| + w |F \ M|, the model on background plus w times the
+  // foreground the model leaves uncovered; w = 1 is the XOR (the paper).
+  // w < 1 trusts the foreground less than the background: skin-coloured
+  // clutter adds foreground that no hand pose should be asked to cover.
+  // Beyond the paper; measured worse (0.25 and 0.5 shrink the tracked hand:
+  // BENCHMARKS.md, Tracker, session 18).
+  double silhouette_uncovered_weight = 1.0;
 
   // log p = edge_weight Σ_k log p_k + silhouette_weight log p_s (1, 1 = Eq. 5).
   double edge_weight = 1.0;
@@ -112,8 +125,9 @@ int64_t silhouette_area(const RowSpan* spans, int count) noexcept;
 // prefix sums: O(1) per span. Spans are clipped to the image here as well
 // (the contract already requires it); they must not overlap.
 int64_t xor_count(const Observation& obs, const RowSpan* spans, int count) noexcept;
-// log p_s = -(A / σ_s)² / 2 for a given XOR area (see LikelihoodConfig).
-double silhouette_log_from_xor(const Observation& obs, int64_t xor_px,
+// log p_s = -(A / σ_s)² / 2 (or -A / σ_s) for a given XOR area and model area
+// |M| (see LikelihoodConfig: A is the XOR unless silhouette_uncovered_weight != 1).
+double silhouette_log_from_xor(const Observation& obs, int64_t xor_px, int64_t model_px,
                                const LikelihoodModel& model) noexcept;
 double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, int count,
                                  const LikelihoodModel& model) noexcept;
