@@ -185,6 +185,16 @@ class TrackerConfig:
     # track was lost; 8 clean tracks got worse (3.08 -> 3.60 px, better in 3). Off
     # (BENCHMARKS.md, session 18).
     silhouette_reference: str = "foreground"
+    # LikelihoodConfig fields over ``likelihood`` for the search of a track whose frame 0
+    # fails polish_min_precision (the foreground near the hand is mostly skin-coloured
+    # clutter); such a track also divides the XOR by the last estimate's model area, as
+    # silhouette_reference "estimate" does. Empty: off (beyond the paper). Measured with
+    # {"silhouette_linear": true, "sigma_s": 0.00625} on the 9 such tracks of 130
+    # renderings (paper seeds 3, 6, 9, 35, 53, 68, 89, 97, fast_fingers seed 4): 6.62 ->
+    # 5.67 px and 195 -> 163 lost frames, but better in only 3 of 9 (two lost tracks
+    # recovered: paper 6 10.85 -> 4.66, paper 97 15.33 -> 3.28 px); BENCHMARKS.md,
+    # session 18. Clean tracks are unchanged by construction.
+    clutter_likelihood: dict = field(default_factory=dict)
     # LikelihoodConfig fields, over TRACKER_LIKELIHOOD_DEFAULTS (a field left out keeps
     # the tracker's default, not LikelihoodConfig's).
     likelihood: dict = field(default_factory=lambda: dict(TRACKER_LIKELIHOOD_DEFAULTS))
@@ -376,6 +386,11 @@ class TrackerConfig:
         )
         check(isinstance(self.cues, dict), "cues", "an object of CueConfig fields")
         check(
+            isinstance(self.clutter_likelihood, dict),
+            "clutter_likelihood",
+            "an object of LikelihoodConfig fields",
+        )
+        check(
             integer(self.polish_band_px) and 0 <= self.polish_band_px <= 1000,
             "polish_band_px",
             "an integer number of pixels in [0, 1000] (0: no band)",
@@ -397,11 +412,18 @@ class TrackerConfig:
         )
         self.likelihood_config()  # validates the field names and values
         self.polish_likelihood_config()
+        self.clutter_likelihood_config()
         self.cue_config()
 
     def likelihood_config(self) -> _core.LikelihoodConfig:
         fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood}
         return _apply(_core.LikelihoodConfig(), fields, "likelihood")
+
+    def clutter_likelihood_config(self) -> _core.LikelihoodConfig:
+        """The search's likelihood on clutter-heavy tracks: ``clutter_likelihood`` over
+        ``likelihood``."""
+        fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood, **self.clutter_likelihood}
+        return _apply(_core.LikelihoodConfig(), fields, "clutter_likelihood")
 
     def polish_likelihood_config(self) -> _core.LikelihoodConfig:
         """The output polish's likelihood: ``polish_likelihood`` over ``likelihood``."""

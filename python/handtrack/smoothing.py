@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import DOF_LOWER, DOF_UPPER, STATE_DIM
+from .model import STATE_DIM, clip_to_limits
 from .tracker import average_states
 
 WEIGHTS = np.array([0.25, 0.5, 0.25])
@@ -28,7 +28,7 @@ def smooth_state(previous: np.ndarray, current: np.ndarray, following: np.ndarra
     if states.shape != (3, STATE_DIM) or not np.all(np.isfinite(states)):
         raise ValueError(f"states: expected three finite ({STATE_DIM},) states")
     out = average_states(states, WEIGHTS)  # its rotation vector stays near current's
-    return np.clip(out, DOF_LOWER, DOF_UPPER)
+    return clip_to_limits(out)
 
 
 class OutputSmoother:

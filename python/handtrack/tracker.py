@@ -34,7 +34,7 @@ from threadpoolctl import ThreadpoolController
 
 from . import _core
 from .config import TrackerConfig, dof_scales
-from .model import DOF_LOWER, DOF_UPPER, Camera, HandModel
+from .model import DOF_LOWER, DOF_UPPER, Camera, HandModel, clip_to_limits
 from .resampling import normalised_weights, systematic_resample
 
 GLOBAL = list(range(6))
@@ -169,6 +169,8 @@ class Tracker:
         # passed polish_min_precision (set by initialise).
         self.polish_precision = None
         self.polish_active = False
+        # clutter_likelihood: whether frame 0 found the foreground mostly clutter.
+        self.clutter_active = False
 
     # ---- observation ----------------------------------------------------------
     def _check_frame(self, frame: np.ndarray) -> np.ndarray:
@@ -204,7 +206,8 @@ class Tracker:
             ] = 1
             fg = fg * roi
         obs = _core.Observation.from_frame(frame, foreground=fg, config=self.cues)
-        if self.config.silhouette_reference == "estimate" and self.history:
+        by_estimate = self.config.silhouette_reference == "estimate" or self.clutter_active
+        if by_estimate and self.history:
             obs.reference_area_px = max(
                 self.evaluator.parts(obs, self.history[-1]).model_area_px, 1
             )
@@ -233,7 +236,7 @@ class Tracker:
         state = np.asarray(state, dtype=float)
         if state.shape != (26,) or not np.all(np.isfinite(state)):
             raise ValueError(f"state: expected 26 finite values, got shape {state.shape}")
-        state = np.clip(state, DOF_LOWER, DOF_UPPER)
+        state = clip_to_limits(state)
         if self.config.foreground == "skin":
             self.learn_appearance(frame, state)
         else:
@@ -246,12 +249,18 @@ class Tracker:
         self.particles = np.repeat(state[None], n, axis=0)
         self.log_weights = np.zeros(n)
         self.history = [state.copy()]
-        if self.polish_evaluator is not None and self.config.foreground == "skin":
+        c = self.config
+        self.clutter_active = False
+        if (self.polish_evaluator is not None or c.clutter_likelihood) and c.foreground == "skin":
             fg = self.observe(frame).foreground
             sil = self.projector.silhouette(state)
-            near = fg & self._band(sil, self.config.polish_band_px)
+            near = fg & self._band(sil, c.polish_band_px)
             self.polish_precision = float((near & sil).sum()) / max(int(near.sum()), 1)
-            self.polish_active = self.polish_precision >= self.config.polish_min_precision
+            separated = self.polish_precision >= c.polish_min_precision
+            self.polish_active = self.polish_evaluator is not None and separated
+            if c.clutter_likelihood and not separated:
+                self.clutter_active = True
+                self.evaluator = _core.HandEvaluator(self.projector, c.clutter_likelihood_config())
 
     def step(self, frame: np.ndarray) -> FrameEstimate:
         if self.particles is None:
@@ -313,7 +322,7 @@ class Tracker:
         if self.config.estimate == "best":
             return self.particles[int(np.argmax(self.log_weights))].copy()
         w = normalised_weights(self.log_weights, self.config.weight_temperature)
-        return np.clip(average_states(self.particles, w), DOF_LOWER, DOF_UPPER)
+        return clip_to_limits(average_states(self.particles, w))
 
     def _draw(self, n: int, log_weights: np.ndarray) -> np.ndarray:
         w = normalised_weights(log_weights, self.config.weight_temperature)
@@ -336,7 +345,7 @@ class Tracker:
             c.refine_step_depth_mm,
             c.refine_step_finger_deg,
         )
-        return np.clip(self._random_simplices(starts, steps, rotation=True), DOF_LOWER, DOF_UPPER)
+        return clip_to_limits(self._random_simplices(starts, steps, rotation=True))
 
     def _random_simplices(
         self,
@@ -623,7 +632,7 @@ class Tracker:
             c.condensation_finger_deg,
         )
         x += self.rng.standard_normal(x.shape) * sigma
-        x = np.clip(x, DOF_LOWER, DOF_UPPER)
+        x = clip_to_limits(x)
         self.particles = x
         self.log_weights = _core.tracking_log_likelihood(
             self.evaluator, obs, x, c.hidden_samples, self._hidden_log, num_threads=c.threads

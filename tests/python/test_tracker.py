@@ -759,3 +759,31 @@ def test_polish_fields_are_validated():
         TrackerConfig(polish_simplices=0)
     with pytest.raises(ValueError, match="polish_output"):
         TrackerConfig(polish_output=1)
+
+
+@pytest.mark.parametrize("fixture, clutter", [("clean_sequence", False), ("sequence", True)])
+def test_clutter_likelihood_applies_only_where_frame_0_is_mostly_clutter(
+    request, feasible, fixture, clutter
+):
+    """clutter_likelihood: a track whose frame-0 foreground near the hand fails
+    polish_min_precision (the ``sequence`` fixture: 0.62) searches under these fields and
+    divides the XOR by the last estimate's model area; a clean one (0.89) is unchanged."""
+    import cv2
+
+    seq = request.getfixturevalue(fixture)
+    cam, gt, model, frames = load_sequence(seq)
+    frame = cv2.imread(str(frames[0]))
+    config = TrackerConfig(clutter_likelihood={"silhouette_linear": True, "sigma_s": 0.01})
+    from handtrack.tracker import Tracker
+
+    tracker = Tracker(model, cam, config, feasible, seed=0)
+    tracker.initialise(frame, np.asarray(gt["frames"][0]["state"]))
+    assert tracker.clutter_active is clutter
+    assert (tracker.polish_precision < config.polish_min_precision) is clutter
+    lik = tracker.evaluator.parts(tracker.observe(frame), tracker.history[-1])
+    obs = tracker.observe(frame)
+    area = lik.model_area_px if clutter else obs.foreground_count
+    sigma = 0.01 if clutter else config.likelihood_config().sigma_s
+    expected = -lik.xor_px / area / sigma if clutter else -0.5 * (lik.xor_px / area / sigma) ** 2
+    assert lik.silhouette_log == pytest.approx(expected, rel=1e-12)
+    assert obs.reference_area_px == (lik.model_area_px if clutter else 0.0)
