@@ -172,7 +172,18 @@ class TrackerConfig:
     num_samples: int = 200  # K edge samples
     circle_points: int = 16  # each cap circle projected as this polygon (4..64); the most
     circle_tolerance_px: float = 0.25  # > 0: fewer points where the polygon stays this close
-    foreground: str = "skin"  # "skin" (learned from frame 0) or "mog2"
+    # "skin" (learned from frame 0), "mog2", or "skin_static": skin pixels that differ
+    # from frame 0 by more than background_threshold grey levels in some channel (a
+    # static camera: skin-coloured clutter stays put), except within background_margin_px
+    # of the initial pose's silhouette, where frame 0 shows the hand, not the background.
+    # A moving camera makes every pixel differ: plain skin again. Measured with
+    # paper_one_pass (BENCHMARKS.md, session 18): 50 tracks 3.59 -> 3.52 px (better in
+    # 25), 7 held-out clutter-heavy paper tracks 7.62 -> 5.13 px (better in 6); fast.json
+    # got worse (20 tracks: 3.66 -> 4.17 px, better in 5), so it stays off. Where the
+    # hand passes over background of its own colour, its own pixels drop out too.
+    foreground: str = "skin"
+    background_threshold: float = 30.0
+    background_margin_px: int = 10
     foreground_roi_margin_px: float = (
         30.0  # foreground kept this close to the last estimate (0: all)
     )
@@ -189,7 +200,7 @@ class TrackerConfig:
     # fails polish_min_precision (the foreground near the hand is mostly skin-coloured
     # clutter); such a track also divides the XOR by the last estimate's model area, as
     # silhouette_reference "estimate" does. Empty: off (beyond the paper). Measured with
-    # {"silhouette_linear": true, "sigma_s": 0.00625} on the 9 such tracks of 130
+    # {"silhouette_linear": true, "sigma_s": 0.00625} on 9 of the 10 such tracks in 190
     # renderings (paper seeds 3, 6, 9, 35, 53, 68, 89, 97, fast_fingers seed 4): 6.62 ->
     # 5.67 px and 195 -> 163 lost frames, but better in only 3 of 9 (two lost tracks
     # recovered: paper 6 10.85 -> 4.66, paper 97 15.33 -> 3.28 px); BENCHMARKS.md,
@@ -232,7 +243,21 @@ class TrackerConfig:
             "finger_simplex",
             "'samples' or 'principal'",
         )
-        check(self.foreground in ("skin", "mog2"), "foreground", "'skin' or 'mog2'")
+        check(
+            self.foreground in ("skin", "mog2", "skin_static"),
+            "foreground",
+            "'skin', 'mog2' or 'skin_static'",
+        )
+        check(
+            number(self.background_threshold) and 0 <= self.background_threshold <= 255,
+            "background_threshold",
+            "in [0, 255] grey levels",
+        )
+        check(
+            integer(self.background_margin_px) and 0 <= self.background_margin_px <= 1000,
+            "background_margin_px",
+            "an integer number of pixels in [0, 1000]",
+        )
         check(
             self.silhouette_reference in ("foreground", "estimate"),
             "silhouette_reference",

@@ -160,6 +160,7 @@ class Tracker:
         self.rng = np.random.default_rng(seed)
         self.skin = None
         self.background = None
+        self._background_unseen = None  # skin_static: 0/1 mask where frame 0 shows the hand
         self.particles = None  # (N, 26)
         self.log_weights = None  # (N,)
         self.history: list[np.ndarray] = []
@@ -195,6 +196,10 @@ class Tracker:
             fg = self.background.apply(frame, self.cues)
         else:
             fg = self.skin.classify(frame, self.cues)
+        if self.config.foreground == "skin_static":
+            # Skin-coloured clutter seen on frame 0 stays where it was: drop skin pixels
+            # that look like frame 0 there, except where the hand hid the background.
+            fg = fg & (self.background.apply(frame, self.cues) | self._background_unseen)
         margin = self.config.foreground_roi_margin_px
         if margin > 0 and self.history:
             x0, y0, x1, y1 = self._bbox(self.history[-1])
@@ -237,10 +242,17 @@ class Tracker:
         if state.shape != (26,) or not np.all(np.isfinite(state)):
             raise ValueError(f"state: expected 26 finite values, got shape {state.shape}")
         state = clip_to_limits(state)
-        if self.config.foreground == "skin":
-            self.learn_appearance(frame, state)
-        else:
+        if self.config.foreground == "mog2":
             self.background = _core.BackgroundSubtractor.mog2()
+        else:
+            self.learn_appearance(frame, state)
+        if self.config.foreground == "skin_static":
+            self.background = _core.BackgroundSubtractor.from_image(
+                frame, self.config.background_threshold
+            )
+            sil = self.projector.silhouette(state)
+            margin = self.config.background_margin_px
+            self._background_unseen = self._band(sil, margin) if margin > 0 else sil
         n = (
             self.config.finger_simplices
             if self.config.method == "mcnm"
@@ -251,7 +263,8 @@ class Tracker:
         self.history = [state.copy()]
         c = self.config
         self.clutter_active = False
-        if (self.polish_evaluator is not None or c.clutter_likelihood) and c.foreground == "skin":
+        skin = c.foreground in ("skin", "skin_static")
+        if (self.polish_evaluator is not None or c.clutter_likelihood) and skin:
             fg = self.observe(frame).foreground
             sil = self.projector.silhouette(state)
             near = fg & self._band(sil, c.polish_band_px)

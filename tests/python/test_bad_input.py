@@ -370,6 +370,8 @@ def test_cli_init_keypoints_outside_the_image(seq, tmp_path):
         ({"lost_quality": 2}, "lost_quality"),
         ({"method": "magic"}, "method"),
         ({"silhouette_reference": "hull"}, "silhouette_reference"),
+        ({"foreground": "chroma"}, "foreground"),
+        ({"background_threshold": -1}, "background_threshold"),
         ({"likelihood": {"sigma_e_px": -1}}, "sigma_e_px"),
         ({"cues": {"nope": 1}}, "nope"),
         ({"finger_simplices": "many"}, "finger_simplices"),

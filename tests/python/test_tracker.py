@@ -787,3 +787,38 @@ def test_clutter_likelihood_applies_only_where_frame_0_is_mostly_clutter(
     expected = -lik.xor_px / area / sigma if clutter else -0.5 * (lik.xor_px / area / sigma) ** 2
     assert lik.silhouette_log == pytest.approx(expected, rel=1e-12)
     assert obs.reference_area_px == (lik.model_area_px if clutter else 0.0)
+
+
+def test_skin_static_foreground_drops_the_clutter_frame_0_showed(sequence, feasible):
+    """foreground "skin_static": skin pixels that match frame 0 (every channel within
+    background_threshold) are dropped, except near the initial silhouette, where frame 0
+    showed the hand. Re-derived here in numpy (morphology off so masks compare exactly);
+    on the ``sequence`` fixture, whose background has skin-coloured patches beside the
+    hand, the foreground's precision against the true silhouette rises by ~0.5 while its recall
+    stays."""
+    import cv2
+    from handtrack.tracker import Tracker
+
+    cam, gt, model, frames = load_sequence(sequence)
+    images = [cv2.imread(str(p)) for p in frames]
+    raw = {"morph_open_iterations": 0, "morph_close_iterations": 0}
+    trackers = {}
+    for mode in ("skin", "skin_static"):
+        cfg = TrackerConfig(foreground=mode, cues=raw, foreground_roi_margin_px=0)
+        trackers[mode] = Tracker(model, cam, cfg, feasible, seed=0)
+        trackers[mode].initialise(images[0], np.asarray(gt["frames"][0]["state"]))
+    t = trackers["skin_static"]
+    sil0 = t.projector.silhouette(np.clip(gt["frames"][0]["state"], ht.DOF_LOWER, ht.DOF_UPPER))
+    unseen = cv2.dilate(sil0, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (21, 21))) > 0
+    gains = []
+    for i in range(1, len(images)):
+        skin = trackers["skin"].observe(images[i]).foreground.astype(bool)
+        static = t.observe(images[i]).foreground.astype(bool)
+        diff = np.abs(images[i].astype(int) - images[0].astype(int)).max(axis=2) > 30
+        np.testing.assert_array_equal(static, skin & (diff | unseen))
+        truth = t.projector.silhouette(np.asarray(gt["frames"][i]["state"])).astype(bool)
+        precision = [np.sum(m & truth) / max(m.sum(), 1) for m in (skin, static)]
+        recall = [np.sum(m & truth) / truth.sum() for m in (skin, static)]
+        assert recall[1] >= 0.95 * recall[0], (i, recall)
+        gains.append(precision[1] - precision[0])
+    assert min(gains) > 0.3, gains  # ~0.5 on every frame here
