@@ -141,7 +141,8 @@ class Tracker:
         config.validate()
         self.model, self.camera = model, camera
         self.projector = _core.Projector(model, camera, config.projection_config())
-        self.evaluator = _core.HandEvaluator(self.projector, config.likelihood_config())
+        self._plain_evaluator = _core.HandEvaluator(self.projector, config.likelihood_config())
+        self.evaluator = self._plain_evaluator  # the search's (clutter_likelihood may swap it)
         self.polish_evaluator = (
             _core.HandEvaluator(self.projector, config.polish_likelihood_config())
             if config.polish_output
@@ -263,6 +264,7 @@ class Tracker:
         self.history = [state.copy()]
         c = self.config
         self.clutter_active = False
+        self.evaluator = self._plain_evaluator
         skin = c.foreground in ("skin", "skin_static")
         if (self.polish_evaluator is not None or c.clutter_likelihood) and skin:
             fg = self.observe(frame).foreground

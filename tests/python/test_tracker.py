@@ -787,6 +787,16 @@ def test_clutter_likelihood_applies_only_where_frame_0_is_mostly_clutter(
     expected = -lik.xor_px / area / sigma if clutter else -0.5 * (lik.xor_px / area / sigma) ** 2
     assert lik.silhouette_log == pytest.approx(expected, rel=1e-12)
     assert obs.reference_area_px == (lik.model_area_px if clutter else 0.0)
+    if clutter:  # initialised again on a clean frame-0 cue, the plain likelihood returns
+        tracker.config.polish_min_precision = 0.0
+        tracker.initialise(frame, np.asarray(gt["frames"][0]["state"]))
+        assert not tracker.clutter_active
+        obs = tracker.observe(frame)
+        p = tracker.evaluator.parts(obs, tracker.history[-1])
+        s = config.likelihood_config().sigma_s
+        expected = -0.5 * (p.xor_px / obs.foreground_count / s) ** 2
+        assert obs.reference_area_px == 0.0
+        assert p.silhouette_log == pytest.approx(expected, rel=1e-12)
 
 
 def test_skin_static_foreground_drops_the_clutter_frame_0_showed(sequence, feasible):
