@@ -406,15 +406,11 @@ class TrackerConfig:
             "threads",
             "an integer in [0, 1024] (0: all cores)",
         )
-        check(
-            isinstance(self.likelihood, dict), "likelihood", "an object of LikelihoodConfig fields"
-        )
+        for name in ("likelihood", "polish_likelihood", "clutter_likelihood"):
+            check(
+                isinstance(getattr(self, name), dict), name, "an object of LikelihoodConfig fields"
+            )
         check(isinstance(self.cues, dict), "cues", "an object of CueConfig fields")
-        check(
-            isinstance(self.clutter_likelihood, dict),
-            "clutter_likelihood",
-            "an object of LikelihoodConfig fields",
-        )
         check(
             integer(self.polish_band_px) and 0 <= self.polish_band_px <= 1000,
             "polish_band_px",
@@ -430,30 +426,28 @@ class TrackerConfig:
             "feasible_dip_coupling",
             "in [0, 2] (0: Psi as recorded)",
         )
-        check(
-            isinstance(self.polish_likelihood, dict),
-            "polish_likelihood",
-            "an object of LikelihoodConfig fields",
-        )
         self.likelihood_config()  # validates the field names and values
         self.polish_likelihood_config()
         self.clutter_likelihood_config()
         self.cue_config()
 
+    def _likelihood_over(self, name: str, overrides: dict) -> _core.LikelihoodConfig:
+        """``overrides`` over ``likelihood`` over TRACKER_LIKELIHOOD_DEFAULTS; errors name
+        the field ``name``."""
+        fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood, **overrides}
+        return _apply(_core.LikelihoodConfig(), fields, name)
+
     def likelihood_config(self) -> _core.LikelihoodConfig:
-        fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood}
-        return _apply(_core.LikelihoodConfig(), fields, "likelihood")
+        return self._likelihood_over("likelihood", {})
 
     def clutter_likelihood_config(self) -> _core.LikelihoodConfig:
         """The search's likelihood on clutter-heavy tracks: ``clutter_likelihood`` over
         ``likelihood``."""
-        fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood, **self.clutter_likelihood}
-        return _apply(_core.LikelihoodConfig(), fields, "clutter_likelihood")
+        return self._likelihood_over("clutter_likelihood", self.clutter_likelihood)
 
     def polish_likelihood_config(self) -> _core.LikelihoodConfig:
         """The output polish's likelihood: ``polish_likelihood`` over ``likelihood``."""
-        fields = {**TRACKER_LIKELIHOOD_DEFAULTS, **self.likelihood, **self.polish_likelihood}
-        return _apply(_core.LikelihoodConfig(), fields, "polish_likelihood")
+        return self._likelihood_over("polish_likelihood", self.polish_likelihood)
 
     def cue_config(self) -> _core.CueConfig:
         return _apply(_core.CueConfig(), self.cues, "cues")

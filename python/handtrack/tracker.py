@@ -243,6 +243,7 @@ class Tracker:
         if state.shape != (26,) or not np.all(np.isfinite(state)):
             raise ValueError(f"state: expected 26 finite values, got shape {state.shape}")
         state = clip_to_limits(state)
+        sil = self.projector.silhouette(state)
         if self.config.foreground == "mog2":
             self.background = _core.BackgroundSubtractor.mog2()
         else:
@@ -251,7 +252,6 @@ class Tracker:
             self.background = _core.BackgroundSubtractor.from_image(
                 frame, self.config.background_threshold
             )
-            sil = self.projector.silhouette(state)
             margin = self.config.background_margin_px
             self._background_unseen = self._band(sil, margin) if margin > 0 else sil
         n = (
@@ -268,7 +268,6 @@ class Tracker:
         skin = c.foreground in ("skin", "skin_static")
         if (self.polish_evaluator is not None or c.clutter_likelihood) and skin:
             fg = self.observe(frame).foreground
-            sil = self.projector.silhouette(state)
             near = fg & self._band(sil, c.polish_band_px)
             self.polish_precision = float((near & sil).sum()) / max(int(near.sum()), 1)
             separated = self.polish_precision >= c.polish_min_precision

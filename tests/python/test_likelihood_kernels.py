@@ -91,11 +91,17 @@ def test_xor_count_equals_numpy_on_random_span_sets():
     assert _core.xor_count(obs, empty) == np.count_nonzero(fg)
 
 
-def test_silhouette_log_likelihood_is_the_paper_form():
-    rng = np.random.default_rng(1)
+def silhouette_scene(seed, model_fraction=0.3):
+    """A random foreground (0/1 uint8), a random model mask (bool), and the observation
+    of the foreground alone, 50 x 40 px."""
+    rng = np.random.default_rng(seed)
     fg = (rng.random((50, 40)) < 0.3).astype(np.uint8)
-    model = rng.random((50, 40)) < 0.3
-    obs = _core.Observation.from_maps(np.zeros_like(fg), fg)
+    model = rng.random((50, 40)) < model_fraction
+    return fg, model, _core.Observation.from_maps(np.zeros_like(fg), fg)
+
+
+def test_silhouette_log_likelihood_is_the_paper_form():
+    fg, model, obs = silhouette_scene(1)
     a_xor = np.count_nonzero(fg.astype(bool) ^ model)
     cfg = _core.LikelihoodConfig(sigma_s=0.2)
     expected = -0.5 * (a_xor / np.count_nonzero(fg) / 0.2) ** 2
@@ -107,10 +113,7 @@ def test_silhouette_log_likelihood_is_the_paper_form():
 
 def test_silhouette_linear_form_and_reference_area():
     # log p_s = -A / sigma_s, A = XOR / reference area (|F| unless the observation names one).
-    rng = np.random.default_rng(3)
-    fg = (rng.random((50, 40)) < 0.3).astype(np.uint8)
-    model = rng.random((50, 40)) < 0.3
-    obs = _core.Observation.from_maps(np.zeros_like(fg), fg)
+    fg, model, obs = silhouette_scene(3)
     a_xor = np.count_nonzero(fg.astype(bool) ^ model)
     lin = _core.LikelihoodConfig(sigma_s=0.2, silhouette_linear=True)
     sq = _core.LikelihoodConfig(sigma_s=0.2)
@@ -133,10 +136,7 @@ def test_silhouette_linear_form_and_reference_area():
 @pytest.mark.parametrize("w", [0.0, 0.3, 1.0, 2.5])
 def test_silhouette_uncovered_weight_weighs_the_two_halves_of_the_xor(w):
     # A = |M minus F| + w |F minus M|, counted directly in numpy.
-    rng = np.random.default_rng(2)
-    fg = (rng.random((50, 40)) < 0.3).astype(np.uint8)
-    model = rng.random((50, 40)) < 0.45  # a model larger than the foreground: halves differ
-    obs = _core.Observation.from_maps(np.zeros_like(fg), fg)
+    fg, model, obs = silhouette_scene(2, 0.45)  # a model larger than F: the halves differ
     on_background = np.count_nonzero(model & ~fg.astype(bool))
     uncovered = np.count_nonzero(fg.astype(bool) & ~model)
     assert on_background != uncovered
