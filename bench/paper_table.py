@@ -4,6 +4,7 @@ synthetic sequences with ground truth.
 Usage: python bench/paper_table.py [--frames 150] [--sequences paper fist ...]
                                    [--methods mcnm condensation mcnm_nmc_only mcnm_no_psi]
                                    [--out bench/out/paper_table] [--seeds 0 1 2]
+                                   [--clutter-set] [--config cfg.json]
 
 Per method: mean 2-D keypoint error (px), mean 3-D error (mm), mean joint-angle
 error (deg), lost frames (mean 2-D error > 0.2 x the ground-truth wrist-to-
@@ -38,6 +39,10 @@ METHODS = {
     "mcnm_no_psi": {"use_feasible_space": False},  # ablation: no feasible space at all
 }
 SEQUENCES = ["paper", "palm_rotation", "fast_fingers", "fist", "approach_retreat"]
+# The paper-like renderings of seeds 0-101 whose frame-0 skin mask fails the
+# polish's precision gate (BENCHMARKS.md, Tracker, session 18): skin-coloured
+# clutter near the hand, the failure the 10-seed set under-samples.
+CLUTTER_SEEDS = [3, 6, 9, 35, 53, 68, 89, 97]
 
 
 def rendered_sequence(out: Path, name: str, frames: int, seed: int) -> Path:
@@ -59,7 +64,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds", type=int, nargs="+", help="several seeds (overrides --seed)")
     ap.add_argument("--config", type=Path, help="base TrackerConfig JSON for every method")
+    ap.add_argument(
+        "--clutter-set",
+        action="store_true",
+        help=f"the paper-like sequence of seeds {CLUTTER_SEEDS} (skin-coloured clutter; "
+        "overrides --sequences and --seeds)",
+    )
     args = ap.parse_args()
+    if args.clutter_set:
+        args.sequences, args.seeds = ["paper"], CLUTTER_SEEDS
     base = json.loads(args.config.read_text()) if args.config else {}
     args.out.mkdir(parents=True, exist_ok=True)
     feasible = load_feasible_space(TrackerConfig(**base), seed=args.seed)  # its glove_data, ...

@@ -63,3 +63,24 @@ def test_paper_table_builds_psi_from_its_config(tmp_path):
     )
     assert run.returncode != 0 and "no_gloves" in run.stderr, run.stderr[-2000:]
     assert not (tmp_path / "t" / "sequences").exists()
+
+
+def test_clutter_set_names_the_clutter_heavy_renderings(tmp_path):
+    """--clutter-set tracks the paper-like sequence of the eight seeds whose frame-0
+    foreground fails the precision gate, whatever --sequences and --seeds say."""
+    cfg = tmp_path / "light.json"
+    cfg.write_text(json.dumps({"condensation_particles": 50, "threads": 1}))
+    run = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "paper_table.py"), "--frames", "2"]
+        + ["--sequences", "fist", "--seeds", "0", "--methods", "condensation"]
+        + ["--clutter-set", "--out", str(tmp_path / "t"), "--config", str(cfg)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr[-2000:]
+    figures = json.loads(run.stdout.strip().splitlines()[-1])
+    assert figures["sequences"] == ["paper"]
+    assert figures["seeds"] == [3, 6, 9, 35, 53, 68, 89, 97]
+    rendered = sorted(p.name for p in (tmp_path / "t" / "sequences").iterdir())
+    assert rendered == sorted(f"paper_2_s{s}" for s in figures["seeds"])
