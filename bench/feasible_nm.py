@@ -1,8 +1,6 @@
 """Benchmark: [theta]+ queries per second and recall@1 for each FeasibleSpace index
 choice, on the real glove set (deduplicated, in limits) and on a 200,000-sample
-synthetic set, near the samples and (glove set) where NM^d asks: reflections,
-expansions and contractions of simplices of glove samples; Nelder-Mead overhead
-per iteration in 20-D; synthetic coverage.
+synthetic set; Nelder-Mead overhead per iteration in 20-D; synthetic coverage.
 
     python bench/feasible_nm.py [--data ../shared/data] [--queries 20000]
 
@@ -29,21 +27,6 @@ def queries_near(samples, n, rng):
     return samples[rng.choice(samples.shape[0], n)] + rng.normal(0, 0.05, (n, samples.shape[1]))
 
 
-def nm_queries(samples, n, rng, neighbours=3000):
-    """Where NM^d projects: x_c + a (x_c - x_h) for a in (1, 2, 0.5, -0.5), on simplices
-    of a glove sample and 20 samples drawn from its `neighbours` nearest (the
-    tracker's finger simplices), x_h a random vertex, x_c the others' centroid."""
-    tree = cKDTree(samples)
-    out = []
-    for i in rng.choice(samples.shape[0], n // 4):
-        near = tree.query(samples[i], k=neighbours)[1]
-        v = samples[np.r_[i, rng.choice(near, 20, replace=False)]]
-        h = rng.integers(21)
-        c = (v.sum(0) - v[h]) / 20
-        out += [c + a * (c - v[h]) for a in (1.0, 2.0, 0.5, -0.5)]
-    return np.array(out)
-
-
 def best_time(fn, repeat=3):
     best = np.inf
     for _ in range(repeat):
@@ -62,11 +45,7 @@ def bench_index(name, samples, q, figures):
     print(
         f"[{name}] N={len(samples)}  cKDTree: {len(q) / t_ck:,.0f} q/s (build+query {t_ref:.2f}s)"
     )
-    configs = [
-        ("kdtree", {}),
-        ("kdtree", {"principal_axes": False, "leaf_max_size": 10}),  # the default to session 18
-        *(("randomized", {"trees": 4, "checks": c}) for c in (32, 128, 512)),
-    ]
+    configs = [("kdtree", {}), *(("randomized", {"trees": 4, "checks": c}) for c in (32, 128, 512))]
     for index, kw in configs:
         t0 = time.perf_counter()
         fs = handtrack.FeasibleSpace(samples, index=index, **kw)
@@ -74,13 +53,7 @@ def bench_index(name, samples, q, figures):
         t1 = best_time(lambda fs=fs: fs.nearest(q, num_threads=1))
         t2 = best_time(lambda fs=fs: fs.nearest(q, num_threads=2))
         recall = float(np.mean(fs.nearest(q) == truth))
-        label = (
-            index
-            if not kw
-            else "kdtree_own_frame_leaf10"
-            if index == "kdtree"
-            else f"randomized_t{kw['trees']}_c{kw['checks']}"
-        )
+        label = index if not kw else f"randomized_t{kw['trees']}_c{kw['checks']}"
         figures[f"queries_per_s_1core_{name}_{label}"] = len(q) / t1
         figures[f"recall_at_1_{name}_{label}"] = recall
         print(
@@ -127,7 +100,6 @@ def main():
     figures["glove_out_of_limit_dropped"] = sum(r.out_of_limit_dropped for r in reports)
 
     bench_index("glove", real, queries_near(real, args.queries, rng), figures)
-    bench_index("glove_nm", real, nm_queries(real, args.queries // 4, rng), figures)
     big = synthetic_glove.generate(200_000, rng=np.random.default_rng(1))
     bench_index("synthetic200k", big, queries_near(big, args.queries, rng), figures)
     figures["recall_at_1_default"] = figures["recall_at_1_glove_kdtree"]

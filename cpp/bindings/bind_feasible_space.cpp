@@ -14,8 +14,8 @@ namespace {
 // FLANN then returns no neighbour at all (the result slots stay unset).
 constexpr double kMaxCoordinate = 1e100;
 
-FeasibleIndexParams make_params(const std::string& index, int trees, int checks, int leaf_max_size,
-                                bool principal_axes) {
+FeasibleIndexParams make_params(const std::string& index, int trees, int checks,
+                                int leaf_max_size) {
   FeasibleIndexParams p;
   if (index == "kdtree") {
     p.type = FeasibleIndexParams::Type::kKdTreeSingleExact;
@@ -27,7 +27,6 @@ FeasibleIndexParams make_params(const std::string& index, int trees, int checks,
   p.trees = trees;
   p.checks = checks;
   p.leaf_max_size = leaf_max_size;
-  p.principal_axes = principal_axes;
   return p;
 }
 
@@ -77,14 +76,10 @@ index: "kdtree" (default) -- one kd-tree searched exactly: recall 1.0,
        "randomized" -- FLANN randomized kd-trees (trees, checks budget):
        approximate, and the forest is seeded from std::random_device, so
        repeatable runs need save()/load().
-principal_axes: build the trees in the samples' principal-axis frame (True,
-       default): the same neighbours, found faster off the data.
-Equal distances are ranked by sample index, so the answers do not depend on
-the frame, leaf_max_size or the tree.
 Immutable; queries are thread-safe and release the GIL.)doc")
       .def(py::init([](const py::handle& samples, const std::string& index, int trees, int checks,
-                       int leaf_max_size, bool principal_axes) {
-             const auto p = make_params(index, trees, checks, leaf_max_size, principal_axes);
+                       int leaf_max_size) {
+             const auto p = make_params(index, trees, checks, leaf_max_size);
              py::array raw = py::array::ensure(samples);
              if (!raw || raw.ndim() != 2)
                throw py::value_error("samples: expected a 2-D array (N, dim), got " +
@@ -99,7 +94,7 @@ Immutable; queries are thread-safe and release the GIL.)doc")
              return FeasibleSpace(rows_view(a), p);
            }),
            py::arg("samples"), py::kw_only(), py::arg("index") = "kdtree", py::arg("trees") = 4,
-           py::arg("checks") = 128, py::arg("leaf_max_size") = 20, py::arg("principal_axes") = true)
+           py::arg("checks") = 128, py::arg("leaf_max_size") = 10)
       .def_property_readonly("dim", &FeasibleSpace::dim)
       .def_property_readonly("size", &FeasibleSpace::size)
       .def("__len__", &FeasibleSpace::size)
@@ -111,10 +106,6 @@ Immutable; queries are thread-safe and release the GIL.)doc")
           })
       .def_property_readonly("trees", [](const FeasibleSpace& fs) { return fs.params().trees; })
       .def_property_readonly("checks", [](const FeasibleSpace& fs) { return fs.params().checks; })
-      .def_property_readonly("leaf_max_size",
-                             [](const FeasibleSpace& fs) { return fs.params().leaf_max_size; })
-      .def_property_readonly("principal_axes",
-                             [](const FeasibleSpace& fs) { return fs.params().principal_axes; })
       .def_property_readonly(
           "samples", [](const FeasibleSpace& fs) { return RowMatrixXd(fs.samples()); },
           "Copy of the samples, (N, dim).")

@@ -2,8 +2,6 @@
 
 #include <omp.h>
 
-#include <Eigen/Eigenvalues>
-#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -11,8 +9,6 @@
 #include <flann/flann.hpp>
 #include <limits>
 #include <stdexcept>
-#include <tuple>
-#include <utility>
 #include <vector>
 
 #include "handtrack/error.hpp"
@@ -28,10 +24,7 @@ using Index = flann::NNIndex<Distance>;
 // the signature and the trailer): FLANN's loader is not safe on damaged input
 // (it throws from a destructor, i.e. std::terminate), so it only ever sees
 // bytes that hash to what save() wrote.
-// Version 3 adds the principal-axis frame after the samples; version 2 files
-// (no frame) still load.
-constexpr char kMagic[8] = {'H', 'T', 'F', 'S', 'P', 'C', '0', '3'};
-constexpr char kMagicV2[8] = {'H', 'T', 'F', 'S', 'P', 'C', '0', '2'};
+constexpr char kMagic[8] = {'H', 'T', 'F', 'S', 'P', 'C', '0', '2'};
 
 std::uint64_t fnv1a(const unsigned char* p, size_t n) {
   std::uint64_t h = 14695981039346656037ull;
@@ -61,79 +54,19 @@ void require_finite_row(const double* x, int n, const char* name) {
                     std::to_string(j));
 }
 
-// FLANN's KNN result sets keep the first of equally distant samples they meet,
-// so which one wins a tie depends on the tree. Glove angles are quantised and
-// ties are common. This set keeps every candidate within a hair of the k-th
-// best (the tree's frame may round distances differently from the samples'
-// own), then ranks them by (distance in the samples' frame, index): the answer
-// is the same for any tree and any frame.
-class TieExactResultSet : public flann::ResultSet<double> {
- public:
-  explicit TieExactResultSet(size_t k) : k_(k) { kept_.reserve(k + 8); }
-
-  bool full() const override { return kept_.size() >= k_; }
-  double worstDist() const override { return worst_; }
-  void addPoint(double dist, size_t index) override {
-    if (dist > worst_) return;
-    kept_.insert(std::upper_bound(kept_.begin(), kept_.end(), std::make_pair(dist, index)),
-                 {dist, index});
-    if (kept_.size() < k_) return;
-    const double kth = kept_[k_ - 1].first;
-    worst_ = kth + kth * kRelSlack + kAbsSlack;
-    while (kept_.size() > k_ && kept_.back().first > worst_) kept_.pop_back();
-  }
-
-  // The k nearest by (squared distance in the samples' frame, index).
-  template <typename Dist2>
-  void ranked(const Dist2& dist2, std::ptrdiff_t* indices, double* d2) {
-    for (auto& c : kept_) c.first = dist2(std::ptrdiff_t(c.second));
-    std::sort(kept_.begin(), kept_.end());
-    for (size_t j = 0; j < k_; ++j) {
-      indices[j] = std::ptrdiff_t(kept_[j].second);
-      d2[j] = kept_[j].first;
-    }
-  }
-
- private:
-  // Far above the rounding of a rotated squared distance (~1e-15 relative),
-  // far below any real gap; the absolute term covers distances near zero.
-  static constexpr double kRelSlack = 1e-9, kAbsSlack = 1e-12;
-  size_t k_;
-  double worst_ = std::numeric_limits<double>::max();
-  std::vector<std::pair<double, size_t>> kept_;
-};
-
 }  // namespace
 
 struct FeasibleSpace::Impl {
   int dim = 0;
   std::ptrdiff_t size = 0;
   FeasibleIndexParams params;
-  std::vector<double> data;  // (size, dim) row-major, the samples as given
-  // The frame the trees live in: y = axes * (x - mean), axes (dim, dim)
-  // row-major with orthonormal rows. Empty when params.principal_axes is off.
-  std::vector<double> mean, axes;
-  std::vector<double> tree_data;  // the samples in that frame; FLANN points into it
+  std::vector<double> data;  // (size, dim) row-major; FLANN points into it
   std::unique_ptr<Index> index;
   flann::SearchParams search;
 
-  Impl(std::vector<double> samples, std::ptrdiff_t n, int d, const FeasibleIndexParams& p,
-       std::vector<double> frame_mean = {}, std::vector<double> frame_axes = {})
-      : dim(d),
-        size(n),
-        params(p),
-        data(std::move(samples)),
-        mean(std::move(frame_mean)),
-        axes(std::move(frame_axes)) {
-    double* points = data.data();
-    if (params.principal_axes) {
-      if (axes.empty()) principal_frame();
-      tree_data.resize(data.size());
-      for (std::ptrdiff_t i = 0; i < size; ++i)
-        to_frame(data.data() + i * dim, tree_data.data() + i * dim);
-      points = tree_data.data();
-    }
-    flann::Matrix<double> m(points, size_t(size), size_t(dim));
+  Impl(std::vector<double> samples, std::ptrdiff_t n, int d, const FeasibleIndexParams& p)
+      : dim(d), size(n), params(p), data(std::move(samples)) {
+    flann::Matrix<double> m(data.data(), size_t(size), size_t(dim));
     if (p.type == FeasibleIndexParams::Type::kKdTreeSingleExact)
       index = std::make_unique<flann::KDTreeSingleIndex<Distance>>(m, to_flann(p));
     else
@@ -144,36 +77,6 @@ struct FeasibleSpace::Impl {
                                      ? flann::FLANN_CHECKS_UNLIMITED
                                      : p.checks);
     search.cores = 1;  // parallelism is ours (knn_batch), never FLANN's
-  }
-
-  // Mean and eigenvectors of the samples' covariance, largest eigenvalue first.
-  void principal_frame() {
-    const Eigen::Map<const RowMatrixXd> x(data.data(), size, dim);
-    const Eigen::RowVectorXd mu = x.colwise().mean();
-    const RowMatrixXd centred = x.rowwise() - mu;
-    const Eigen::MatrixXd cov = centred.transpose() * centred;
-    const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(cov);
-    mean.assign(mu.data(), mu.data() + dim);
-    axes.resize(size_t(dim) * size_t(dim));
-    // Eigen sorts eigenvalues ascending; the trees want the widest axis first.
-    const Eigen::MatrixXd& v = eig.eigenvectors();
-    for (int r = 0; r < dim; ++r)
-      for (int c = 0; c < dim; ++c) axes[size_t(r) * size_t(dim) + size_t(c)] = v(c, dim - 1 - r);
-  }
-
-  void to_frame(const double* x, double* y) const {
-    for (int r = 0; r < dim; ++r) {
-      const double* a = axes.data() + size_t(r) * size_t(dim);
-      double s = 0.0;
-      for (int c = 0; c < dim; ++c) s += a[c] * (x[c] - mean[size_t(c)]);
-      y[r] = s;
-    }
-  }
-
-  // FLANN's own squared distance, so that the values equal those of a tree in
-  // the samples' frame bit for bit.
-  double dist2_to(const double* theta, std::ptrdiff_t i) const {
-    return Distance()(theta, data.data() + i * dim, size_t(dim));
   }
 };
 
@@ -232,30 +135,27 @@ void FeasibleSpace::knn(const double* theta, int k, std::ptrdiff_t* indices, dou
   require(k >= 1 && k <= impl_->size, "k", "1 <= k <= " + std::to_string(impl_->size),
           std::to_string(k));
   require_finite_row(theta, impl_->dim, "theta");
-  const Impl& m = *impl_;
-  TieExactResultSet result(static_cast<size_t>(k));
-  if (m.params.principal_axes) {
-    constexpr int kStackDim = 64;
-    double y_stack[kStackDim];
-    std::vector<double> y_heap;
-    double* y = y_stack;
-    if (m.dim > kStackDim) {
-      y_heap.resize(size_t(m.dim));
-      y = y_heap.data();
-    }
-    m.to_frame(theta, y);
-    m.index->findNeighbors(result, y, m.search);
-  } else {
-    m.index->findNeighbors(result, theta, m.search);
-  }
-  double d_stack[32];
+  // Small k (the NM inner loop asks k = 1) stays off the heap.
+  constexpr int kStack = 32;
+  size_t idx_stack[kStack];
+  double d_stack[kStack];
+  std::vector<size_t> idx_heap;
   std::vector<double> d_heap;
-  double* d = dist2;
-  if (!d) {
-    if (k > 32) d_heap.resize(size_t(k));
-    d = k > 32 ? d_heap.data() : d_stack;
+  size_t* idx = idx_stack;
+  double* d = d_stack;
+  if (k > kStack) {
+    idx_heap.resize(size_t(k));
+    d_heap.resize(size_t(k));
+    idx = idx_heap.data();
+    d = d_heap.data();
   }
-  result.ranked([&](std::ptrdiff_t i) { return m.dist2_to(theta, i); }, indices, d);
+  flann::KNNSimpleResultSet<double> result(static_cast<size_t>(k));
+  impl_->index->findNeighbors(result, theta, impl_->search);
+  result.copy(idx, d, size_t(k), /*sorted=*/true);
+  for (int j = 0; j < k; ++j) {
+    indices[j] = std::ptrdiff_t(idx[j]);
+    if (dist2) dist2[j] = d[j];
+  }
 }
 
 void FeasibleSpace::knn_batch(const ConstRowMatrixRef& queries, int k,
@@ -322,18 +222,8 @@ void FeasibleSpace::save(const std::string& path) const {
   write_pod(f.get(), std::int32_t(m.params.trees), path);
   write_pod(f.get(), std::int32_t(m.params.checks), path);
   write_pod(f.get(), std::int32_t(m.params.leaf_max_size), path);
-  write_pod(f.get(), std::int32_t(m.params.principal_axes), path);
-  const auto write_doubles = [&](const std::vector<double>& v) {
-    if (std::fwrite(v.data(), sizeof(double), v.size(), f.get()) != v.size())
-      throw std::runtime_error("save: cannot write " + path);
-  };
-  write_doubles(m.data);
-  // The frame itself, not recomputed on load: the trees must see the very
-  // points they were built from.
-  if (m.params.principal_axes) {
-    write_doubles(m.mean);
-    write_doubles(m.axes);
-  }
+  if (std::fwrite(m.data.data(), sizeof(double), m.data.size(), f.get()) != m.data.size())
+    throw std::runtime_error("save: cannot write " + path);
   // FLANN's serialisation of the trees (the dataset itself is not repeated).
   m.index->saveIndex(f.get());
   // Trailer: read the body back and hash it.
@@ -357,8 +247,7 @@ FeasibleSpace FeasibleSpace::load(const std::string& path) {
   if (!f) throw std::invalid_argument("load: cannot open " + path);
   char magic[sizeof(kMagic)];
   if (std::fread(magic, 1, sizeof(magic), f.get()) != sizeof(magic) ||
-      (std::memcmp(magic, kMagic, sizeof(kMagic)) != 0 &&
-       std::memcmp(magic, kMagicV2, sizeof(kMagicV2)) != 0))
+      std::memcmp(magic, kMagic, sizeof(kMagic)) != 0)
     throw std::invalid_argument("load: " + path +
                                 " is not a FeasibleSpace file (bad signature or an older version)");
   // Check the trailer before parsing anything else.
@@ -388,30 +277,15 @@ FeasibleSpace FeasibleSpace::load(const std::string& path) {
   p.trees = read_pod<std::int32_t>(f.get(), path);
   p.checks = read_pod<std::int32_t>(f.get(), path);
   p.leaf_max_size = read_pod<std::int32_t>(f.get(), path);
-  const bool v2 = std::memcmp(magic, kMagicV2, sizeof(kMagicV2)) == 0;
-  const auto principal = v2 ? 0 : read_pod<std::int32_t>(f.get(), path);
-  const std::uint64_t frame = principal ? std::uint64_t(d) * (std::uint64_t(d) + 1) : 0;
-  if (n < 1 || d < 1 || d > 4096 || (type != 0 && type != 1) ||
-      (principal != 0 && principal != 1) ||
-      std::uint64_t(n) * std::uint64_t(d) + frame > body_size / sizeof(double))
+  if (n < 1 || d < 1 || (type != 0 && type != 1) ||
+      std::uint64_t(n) * std::uint64_t(d) > body_size / sizeof(double))
     throw std::invalid_argument("load: " + path + " has a corrupt header");
   p.type = FeasibleIndexParams::Type(type);
-  p.principal_axes = principal == 1;
   check_params(p);
-  const auto read_doubles = [&](size_t count) {
-    std::vector<double> v(count);
-    if (std::fread(v.data(), sizeof(double), v.size(), f.get()) != v.size())
-      throw std::invalid_argument("load: " + path + " is truncated");
-    return v;
-  };
-  std::vector<double> data = read_doubles(size_t(n) * size_t(d));
-  std::vector<double> mean, axes;
-  if (p.principal_axes) {
-    mean = read_doubles(size_t(d));
-    axes = read_doubles(size_t(d) * size_t(d));
-  }
-  auto impl = std::make_shared<Impl>(std::move(data), std::ptrdiff_t(n), int(d), p, std::move(mean),
-                                     std::move(axes));
+  std::vector<double> data(size_t(n) * size_t(d));
+  if (std::fread(data.data(), sizeof(double), data.size(), f.get()) != data.size())
+    throw std::invalid_argument("load: " + path + " is truncated");
+  auto impl = std::make_shared<Impl>(std::move(data), std::ptrdiff_t(n), int(d), p);
   try {
     impl->index->loadIndex(f.get());
   } catch (const std::exception& e) {

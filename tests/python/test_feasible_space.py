@@ -51,72 +51,6 @@ def test_randomized_recall_and_knn_against_ckdtree(real_glove):
     np.testing.assert_allclose(dist, d_ref, rtol=1e-12, atol=1e-12)
 
 
-@needs_data
-def test_principal_axes_frame_gives_the_same_neighbours(real_glove):
-    """The default trees live in the samples' principal-axis frame; the answers must
-    be those of the trees in the samples' own frame, bit for bit, and scipy's, both
-    near the data and as far off it as NM^d's reflections go."""
-    rng = np.random.default_rng(4)
-    plain = handtrack.FeasibleSpace(real_glove, principal_axes=False)
-    rotated = handtrack.FeasibleSpace(real_glove)
-    assert rotated.principal_axes and not plain.principal_axes
-    tree = cKDTree(real_glove)
-    for sigma in (0.0, 0.05, 0.3):
-        i = rng.choice(real_glove.shape[0], 300)
-        q = real_glove[i] + rng.normal(0.0, sigma, (300, 20))
-        for k in (1, 22):
-            i_rot, d_rot = rotated.knn(q, k)
-            i_plain, d_plain = plain.knn(q, k)
-            np.testing.assert_array_equal(i_rot, i_plain)
-            np.testing.assert_array_equal(d_rot, d_plain)
-            d_ref, i_ref = tree.query(q, k=k)
-            d_ref, i_ref = d_ref.reshape(d_rot.shape), i_ref.reshape(i_rot.shape)
-            np.testing.assert_allclose(d_rot, d_ref, rtol=1e-12)
-            # Equal distances (quantised glove angles) come by sample index here,
-            # in scipy's order there, and scipy's sums round differently.
-            np.testing.assert_array_equal(np.sort(i_rot, axis=1), np.sort(i_ref, axis=1))
-            if k > 1:
-                tied = d_rot[:, 1:] == d_rot[:, :-1]
-                assert tied.any() or sigma > 0  # queries on samples meet ties
-                assert np.all((np.diff(i_rot, axis=1) > 0) | ~tied)
-
-
-def test_principal_axes_on_a_flat_cloud():
-    """Samples on a tilted 3-D plane in 20-D (rank-deficient covariance, as glove
-    sets with coupled joints are): still exact against brute force."""
-    rng = np.random.default_rng(5)
-    basis = np.linalg.qr(rng.normal(size=(20, 3)))[0].T  # (3, 20), orthonormal rows
-    s = rng.normal(size=(2000, 3)) @ basis + 0.7
-    q = rng.normal(size=(200, 3)) @ basis + rng.normal(0.0, 0.5, (200, 20)) + 0.7
-    idx, dist = handtrack.FeasibleSpace(s).knn(q, 3)
-    d2 = ((q[:, None, :] - s[None, :, :]) ** 2).sum(-1)
-    ref = np.argsort(d2, axis=1)[:, :3]
-    np.testing.assert_array_equal(idx, ref)
-    np.testing.assert_allclose(dist, np.sqrt(np.take_along_axis(d2, ref, 1)), rtol=1e-12)
-
-
-@pytest.mark.parametrize("principal_axes", [True, False])
-@pytest.mark.parametrize("index", ["kdtree", "randomized"])
-def test_ties_go_to_the_lowest_index(index, principal_axes):
-    """Integer lattice points (exact squared distances) queried at half-integer
-    points, where many samples tie: the k nearest are the first k by (distance,
-    index), whatever the tree and its frame."""
-    rng = np.random.default_rng(7)
-    grid = np.stack(np.meshgrid(*[np.arange(4.0)] * 4, indexing="ij"), -1).reshape(-1, 4)
-    s = np.hstack([grid, np.zeros((len(grid), 16))])[rng.permutation(len(grid))]
-    q = np.hstack([rng.integers(0, 6, (300, 4)) * 0.5, np.zeros((300, 16))])
-    fs = handtrack.FeasibleSpace(
-        s, index=index, trees=4, checks=100_000, principal_axes=principal_axes
-    )
-    d2 = ((q[:, None, :] - s[None, :, :]) ** 2).sum(-1)
-    idx = np.broadcast_to(np.arange(len(s)), d2.shape)
-    order = np.lexsort((idx, d2), axis=1)[:, :5]
-    for k in (1, 5):
-        got, dist = fs.knn(q, k)
-        np.testing.assert_array_equal(got.reshape(-1, k), order[:, :k])
-    assert (np.sort(d2, axis=1)[:, 0] == np.sort(d2, axis=1)[:, 1]).mean() > 0.5
-
-
 def test_shapes_single_query_and_threads():
     rng = np.random.default_rng(2)
     s = rng.normal(size=(1000, 20))
@@ -138,44 +72,12 @@ def test_save_load_round_trip(tmp_path):
     s = rng.normal(size=(3000, 20))
     q = rng.normal(size=(300, 20))
     for index in ("kdtree", "randomized"):
-        for principal_axes in (True, False):
-            fs = handtrack.FeasibleSpace(
-                s, index=index, trees=2, checks=8, principal_axes=principal_axes
-            )
-            path = tmp_path / f"{index}-{principal_axes}.bin"
-            fs.save(path)
-            back = handtrack.FeasibleSpace.load(path)
-            assert back.index == index and back.size == 3000
-            assert back.principal_axes == principal_axes
-            # With 8 checks the forest is approximate: equal answers mean the same
-            # forest, in the same frame.
-            np.testing.assert_array_equal(back.nearest(q), fs.nearest(q))
-
-
-def _fnv1a(data: bytes) -> int:
-    h = 14695981039346656037
-    for b in data:
-        h = ((h ^ b) * 1099511628211) % 2**64
-    return h
-
-
-def test_loads_version_2_files(tmp_path):
-    """Files written before the principal-axis frame (signature HTFSPC02: no frame
-    flag after the header) still load, as trees in the samples' own frame."""
-    rng = np.random.default_rng(6)
-    s = rng.normal(size=(200, 20))
-    fs = handtrack.FeasibleSpace(s, principal_axes=False)
-    fs.save(tmp_path / "v3.bin")
-    v3 = (tmp_path / "v3.bin").read_bytes()
-    assert v3[:8] == b"HTFSPC03"
-    header = 8 + 8 + 4 * 5  # signature, size, dim, type, trees, checks, leaf size
-    body = v3[8:header] + v3[header + 4 : -16]  # drop the frame flag and the trailer
-    trailer = len(body).to_bytes(8, "little") + _fnv1a(body).to_bytes(8, "little")
-    (tmp_path / "v2.bin").write_bytes(b"HTFSPC02" + body + trailer)
-    back = handtrack.FeasibleSpace.load(tmp_path / "v2.bin")
-    assert not back.principal_axes and back.size == 200
-    q = rng.normal(size=(50, 20))
-    np.testing.assert_array_equal(back.knn(q, 4)[0], fs.knn(q, 4)[0])
+        fs = handtrack.FeasibleSpace(s, index=index, trees=2, checks=8)
+        fs.save(tmp_path / f"{index}.bin")
+        back = handtrack.FeasibleSpace.load(tmp_path / f"{index}.bin")
+        assert back.index == index and back.size == 3000
+        # With 8 checks the forest is approximate: equal answers mean the same forest.
+        np.testing.assert_array_equal(back.nearest(q), fs.nearest(q))
 
 
 def test_bad_input_raises_clear_errors(tmp_path):

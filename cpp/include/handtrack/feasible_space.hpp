@@ -31,16 +31,7 @@ struct FeasibleIndexParams {
   Type type = Type::kKdTreeSingleExact;
   int trees = 4;           // kRandomizedKdTrees only
   int checks = 128;        // kRandomizedKdTrees only; leaves visited per query
-  int leaf_max_size = 20;  // kKdTreeSingleExact only; answers do not depend on it
-  // Build the trees in the samples' principal-axis frame (centred, rotated onto
-  // the eigenvectors of their covariance, largest variance first). A rotation
-  // keeps every distance, so the neighbours are the same; the trees split
-  // along the directions the data spreads in and the partial distances grow
-  // fastest, so an exact query off the data visits fewer leaves (NM^d's
-  // reflections of glove samples: BENCHMARKS.md, Feasible space, session 19).
-  // Distances are recomputed in the samples' own frame, and equal distances
-  // are ranked by sample index, so no answer depends on the frame or the tree.
-  bool principal_axes = true;
+  int leaf_max_size = 10;  // kKdTreeSingleExact only
 
   static FeasibleIndexParams single_exact() { return {}; }
   static FeasibleIndexParams randomized(int trees, int checks) {
@@ -67,12 +58,10 @@ class FeasibleSpace {
   // All samples, (N, dim).
   Eigen::Map<const RowMatrixXd> samples() const;
 
-  // [θ]⁺: index of the sample nearest to theta (dim() doubles, finite); of
-  // equally near samples, the lowest index.
+  // [θ]⁺: index of the sample nearest to theta (dim() doubles, finite).
   // Optional: squared distance to it.
   std::ptrdiff_t nearest(const double* theta, double* dist2 = nullptr) const;
-  // The k nearest samples, nearest first, equal distances by lower index;
-  // indices and dist2 (may be null) hold k entries.
+  // The k nearest samples, nearest first; indices and dist2 hold k entries.
   // Requires 1 ≤ k ≤ size().
   void knn(const double* theta, int k, std::ptrdiff_t* indices, double* dist2) const;
 
