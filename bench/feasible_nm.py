@@ -1,6 +1,8 @@
 """Benchmark: [theta]+ queries per second and recall@1 for each FeasibleSpace index
 choice, on the real glove set (deduplicated, in limits) and on a 200,000-sample
-synthetic set; Nelder-Mead overhead per iteration in 20-D; synthetic coverage.
+synthetic set, near the samples and (glove set) where NM^d asks: reflections,
+expansions and contractions of simplices of glove samples; Nelder-Mead overhead
+per iteration in 20-D; synthetic coverage.
 
     python bench/feasible_nm.py [--data ../shared/data] [--queries 20000]
 
@@ -25,6 +27,22 @@ REPO = Path(__file__).resolve().parents[1]
 def queries_near(samples, n, rng):
     """Tracker-like queries: samples perturbed by ~3 degrees per joint."""
     return samples[rng.choice(samples.shape[0], n)] + rng.normal(0, 0.05, (n, samples.shape[1]))
+
+
+def nm_queries(samples, n, rng, neighbours=3000):
+    """Where NM^d projects: x_c + a (x_c - x_h) for a in (1, 2, 0.5, -0.5), on simplices
+    of a glove sample and 20 samples drawn from its `neighbours` nearest (the
+    tracker's finger simplices), x_h a random vertex, x_c the others' centroid.
+    Off the data these cost ~10x a query near it."""
+    tree = cKDTree(samples)
+    out = []
+    for i in rng.choice(samples.shape[0], n // 4):
+        near = tree.query(samples[i], k=neighbours)[1]
+        v = samples[np.r_[i, rng.choice(near, 20, replace=False)]]
+        h = rng.integers(21)
+        c = (v.sum(0) - v[h]) / 20
+        out += [c + a * (c - v[h]) for a in (1.0, 2.0, 0.5, -0.5)]
+    return np.array(out)
 
 
 def best_time(fn, repeat=3):
@@ -100,6 +118,7 @@ def main():
     figures["glove_out_of_limit_dropped"] = sum(r.out_of_limit_dropped for r in reports)
 
     bench_index("glove", real, queries_near(real, args.queries, rng), figures)
+    bench_index("glove_nm", real, nm_queries(real, args.queries // 4, rng), figures)
     big = synthetic_glove.generate(200_000, rng=np.random.default_rng(1))
     bench_index("synthetic200k", big, queries_near(big, args.queries, rng), figures)
     figures["recall_at_1_default"] = figures["recall_at_1_glove_kdtree"]
