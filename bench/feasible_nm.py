@@ -33,7 +33,7 @@ def nm_queries(samples, n, rng, neighbours=3000):
     """Where NM^d projects: x_c + a (x_c - x_h) for a in (1, 2, 0.5, -0.5), on simplices
     of a glove sample and 20 samples drawn from its `neighbours` nearest (the
     tracker's finger simplices), x_h a random vertex, x_c the others' centroid.
-    Off the data these cost ~10x a query near it."""
+    Off the data these cost ~7x a query near it (BENCHMARKS.md, session 19)."""
     tree = cKDTree(samples)
     out = []
     for i in rng.choice(samples.shape[0], n // 4):
