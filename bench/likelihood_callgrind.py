@@ -16,6 +16,8 @@ polygons within T px of the circles (default 0.25, the config's; 0: always
 M points).
 --general-hull evaluates with ProjectionConfig.general_hull (the sort +
 monotone-chain outline for frustums) for a before/after in the same tree.
+--hold-global perturbs the fingers only (a finger search's states);
+--no-reuse-palm turns ProjectionConfig.reuse_palm off (what reusing saves).
 """
 
 from __future__ import annotations
@@ -41,6 +43,8 @@ def main() -> None:
     parser.add_argument("--size", default="320x240")
     parser.add_argument("--K", type=int, default=200)
     parser.add_argument("--general-hull", action="store_true")
+    parser.add_argument("--hold-global", action="store_true", help="perturb the fingers only")
+    parser.add_argument("--no-reuse-palm", action="store_true")
     parser.add_argument("--circle-points", type=int, default=16, help="points per cap circle")
     parser.add_argument(
         "--circle-tolerance",
@@ -60,6 +64,7 @@ def main() -> None:
     pc = ht.ProjectionConfig()
     pc.num_samples = args.K
     pc.general_hull = args.general_hull
+    pc.reuse_palm = not args.no_reuse_palm
     pc.circle_points = args.circle_points
     if args.circle_tolerance is not None:
         pc.circle_tolerance_px = args.circle_tolerance
@@ -68,6 +73,8 @@ def main() -> None:
     skin.learn(img, mask)
     obs = ht.Observation.from_frame(img, skin=skin)
     states = bench.perturbed(x, args.states, np.random.default_rng(1))
+    if args.hold_global:
+        states[:, :6] = x[:6]
     ev = _core.HandEvaluator(proj, ht.LikelihoodConfig())
     ll = ev.log_likelihood(obs, states, num_threads=1)
     print(f"{len(states)} evaluations, mean log-likelihood {ll.mean():.6f}")

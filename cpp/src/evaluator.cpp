@@ -18,8 +18,21 @@ HandEvaluator::HandEvaluator(const Projector& projector, const LikelihoodConfig&
 LikelihoodParts HandEvaluator::evaluate(const Observation& obs, const double* state,
                                         ProjectedHand& ws) const {
   projector_.project(state, ws);
+  EdgeSumMemo* memo = nullptr;
+  if ((ws.palm_reused || ws.palm_recording) && obs.id != 0) {
+    // The palm's samples come first (solid-major); their edge sums hold
+    // while projection reuses the palm on the same observation and model.
+    memo = &ws.palm_edge_sums;
+    const size_t n = size_t(projector_.samples_per_solid()[kPalmSolid]);
+    if (!ws.palm_reused || memo->observation != obs.id || memo->model != likelihood_.id() ||
+        memo->sums.size() != n) {
+      memo->observation = obs.id;
+      memo->model = likelihood_.id();
+      memo->sums.assign(n, std::numeric_limits<double>::quiet_NaN());
+    }
+  }
   return likelihood_parts(obs, ws.samples.data(), int(ws.samples.size()), ws.silhouette.data(),
-                          int(ws.silhouette.size()), likelihood_);
+                          int(ws.silhouette.size()), likelihood_, memo);
 }
 
 double HandEvaluator::objective(const Observation& obs, const double* state, ProjectedHand& ws,

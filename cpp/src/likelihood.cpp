@@ -1,6 +1,7 @@
 #include "handtrack/likelihood.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <string>
 
@@ -94,7 +95,7 @@ struct EdgeTotal {
 };
 
 EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int count,
-                     const LikelihoodModel& model) {
+                     const LikelihoodModel& model, EdgeSumMemo* memo = nullptr) {
   const EdgeView v = edge_view(obs);
   const LikelihoodConfig& c = model.config();
   const bool gate = c.orientation_gating;
@@ -102,11 +103,19 @@ EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int coun
   // samples instead of one per sample.
   EdgeTotal total;
   double product = 1.0;
+  double* known = memo ? memo->sums.data() : nullptr;
+  const int num_known = memo ? int(std::min(memo->sums.size(), size_t(count))) : 0;
   for (int i = 0; i < count; ++i) {
     if (!samples[i].visible) continue;
     ++total.visible;
-    const double sum = edge_weight_sum(v, samples[i], c.search_px, model.step_weights(), gate,
-                                       model.cos_tolerance(), c.edge_inset_px);
+    double sum;
+    if (i < num_known && !std::isnan(known[i])) {
+      sum = known[i];
+    } else {
+      sum = edge_weight_sum(v, samples[i], c.search_px, model.step_weights(), gate,
+                            model.cos_tolerance(), c.edge_inset_px);
+      if (i < num_known) known[i] = sum;
+    }
     product *= 1.0 + sum;
     if (product > kProductLimit) {
       total.log_sum += std::log(product);
@@ -160,6 +169,8 @@ LikelihoodModel::LikelihoodModel(const LikelihoodConfig& config) : config_(confi
   for (int s = -W; s <= W; ++s)
     weights_[s + W] = c * std::exp(-double(s) * s / (2.0 * config.sigma_e_px * config.sigma_e_px));
   cos_tolerance_ = std::cos(config.orientation_tolerance_rad);
+  static std::atomic<uint64_t> next_id{1};
+  id_ = next_id++;
 }
 
 double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, int count,
@@ -236,8 +247,14 @@ double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, i
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
                                  int sample_count, const RowSpan* spans, int span_count,
                                  const LikelihoodModel& model) noexcept {
+  return likelihood_parts(obs, samples, sample_count, spans, span_count, model, nullptr);
+}
+
+LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
+                                 int sample_count, const RowSpan* spans, int span_count,
+                                 const LikelihoodModel& model, EdgeSumMemo* memo) noexcept {
   LikelihoodParts parts;
-  const EdgeTotal edge = edge_total(obs, samples, sample_count, model);
+  const EdgeTotal edge = edge_total(obs, samples, sample_count, model, memo);
   const XorArea area = xor_area(obs, spans, span_count);
   parts.edge_log = edge.log_sum;
   parts.visible_samples = edge.visible;

@@ -2,7 +2,9 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <string>
@@ -381,6 +383,8 @@ Projector::Projector(const HandModel& model, const Camera& camera, const Project
     : model_(model), camera_(camera), config_(config) {
   camera_.validate();
   config_.validate();
+  static std::atomic<uint64_t> next_id{1};
+  id_ = next_id++;
   // Largest-remainder share of K, at least 4 per solid.
   const auto perim = nominal_perimeters(model_.shape());
   const double total = std::accumulate(perim.begin(), perim.end(), 0.0);
@@ -452,11 +456,31 @@ void Projector::compute_outlines(ProjectedHand& out) const {
     h.depth[i] = p.z();
     h.cap[i] = cap;
   };
+  out.palm_reused = out.palm_recording = false;
   for (int si = 0; si < kNumSolids; ++si) {
     const Solid& s = out.pose.solids[si];
     Outline& o = out.outlines[si];
     double z_min = std::numeric_limits<double>::infinity();
     int n = 0;
+    if (si == kPalmSolid && config_.reuse_palm) {
+      // Bitwise, so that a reused palm is exactly the one computed again.
+      PalmCache& pc = out.palm;
+      if (pc.projector_id == id_ &&
+          std::memcmp(pc.corners.data(), s.corners.data(), sizeof(pc.corners)) == 0) {
+        if (pc.has_points && pc.has_rows) {
+          out.palm_reused = true;  // outlines[kPalmSolid] is still this palm's
+          continue;
+        }
+        // The second call in a row with this palm: record it this time. Not
+        // the first: where the global pose moves at every call nothing repeats,
+        // and recording would only cost.
+        out.palm_recording = true;
+      } else {
+        pc.projector_id = id_;
+        pc.corners = s.corners;
+      }
+      pc.has_points = pc.has_rows = false;
+    }
     if (s.kind == Solid::Kind::kSlab) {
       for (const auto& c : s.corners) z_min = std::min(z_min, c.z());
       if (z_min >= config_.near_mm) {
@@ -555,6 +579,13 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
     // Solids sharing a joint with si: at that end, the cap edge is internal
     // to the hand wherever the neighbour covers it, whatever the depths.
     const int child = (si != kPalmSolid && (si - 1) % kBonesPerDigit < 2) ? si + 1 : -1;
+    PalmCache& pc = out.palm;
+    const bool cached = si == kPalmSolid && out.palm_reused;
+    const bool fill = si == kPalmSolid && out.palm_recording;
+    if (fill) {
+      pc.points.resize(size_t(n));
+      pc.samples.resize(size_t(n));
+    }
     const double step = o.perimeter_px / n;
     int edge = 0;
     // The current edge's end, unit direction and cap tag change only when
@@ -569,20 +600,40 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
                        : Eigen::Vector2d(1, 0);
       cap = o.cap[edge] == o.cap[e1] ? o.cap[edge] : int8_t(-1);
     };
-    enter_edge();
+    if (!cached) enter_edge();
     for (int j = 0; j < n; ++j, ++k) {
-      const double s = (j + 0.5) * step;
-      if (s > edge_start + edge_len && edge < o.size - 1) {
-        do {
-          edge_start += edge_len;
-          ++edge;
-          edge_len = o.edge_px[edge];
-        } while (s > edge_start + edge_len && edge < o.size - 1);
-        enter_edge();
+      OutlinePoint pt;
+      EdgeSample& es = out.samples[k];
+      if (cached) {
+        pt = pc.points[size_t(j)];
+        es = pc.samples[size_t(j)];
+      } else {
+        const double s = (j + 0.5) * step;
+        if (s > edge_start + edge_len && edge < o.size - 1) {
+          do {
+            edge_start += edge_len;
+            ++edge;
+            edge_len = o.edge_px[edge];
+          } while (s > edge_start + edge_len && edge < o.size - 1);
+          enter_edge();
+        }
+        const double t = edge_len > 0 ? std::clamp((s - edge_start) / edge_len, 0.0, 1.0) : 0.0;
+        pt.px = (1 - t) * o.px[edge] + t * o.px[e1];
+        pt.depth_mm = (1 - t) * o.depth_mm[edge] + t * o.depth_mm[e1];
+        pt.cap = cap;
+        es.x_px = float(pt.px.x());
+        es.y_px = float(pt.px.y());
+        es.nx = float(d.y());  // outward normal of a counter-clockwise polygon
+        es.ny = float(-d.x());
+        es.depth_mm = float(pt.depth_mm);
+        es.solid = int16_t(si);
+        if (fill) {
+          pc.points[size_t(j)] = pt;
+          pc.samples[size_t(j)] = es;
+        }
       }
-      const double t = edge_len > 0 ? std::clamp((s - edge_start) / edge_len, 0.0, 1.0) : 0.0;
-      const Eigen::Vector2d p = (1 - t) * o.px[edge] + t * o.px[e1];
-      const double depth = (1 - t) * o.depth_mm[edge] + t * o.depth_mm[e1];
+      const Eigen::Vector2d& p = pt.px;
+      const double depth = pt.depth_mm;
 
       bool hidden = false;
       const Eigen::Vector3d ray((p.x() - camera_.cx) * inv_fx, (p.y() - camera_.cy) * inv_fy, 1.0);
@@ -591,7 +642,7 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
         if (p.x() < cd.x_lo || p.x() > cd.x_hi || p.y() < cd.y_lo || p.y() > cd.y_hi) continue;
         const int sj = cd.solid;
         const Outline& q = out.outlines[sj];
-        const bool joint_cap = (cap == 0 && sj == parent[si]) || (cap == 1 && sj == child);
+        const bool joint_cap = (pt.cap == 0 && sj == parent[si]) || (pt.cap == 1 && sj == child);
         if (joint_cap) {
           hidden = inside(q, p.x(), p.y());
         } else if (q.z_min_mm < depth - config_.occlusion_tolerance_mm) {
@@ -602,16 +653,10 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
           hidden = targets[sj].entry(ray) < depth - config_.occlusion_tolerance_mm;
         }
       }
-      EdgeSample& es = out.samples[k];
-      es.x_px = float(p.x());
-      es.y_px = float(p.y());
-      es.nx = float(d.y());  // outward normal of a counter-clockwise polygon
-      es.ny = float(-d.x());
-      es.depth_mm = float(depth);
-      es.solid = int16_t(si);
       es.visible = !hidden;
       visible += !hidden;
     }
+    if (fill) pc.has_points = true;
   }
   out.num_visible = visible;
 }
@@ -645,12 +690,30 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
   std::fill(count, count + rows, 0);
   constexpr double kInf = std::numeric_limits<double>::infinity();
 
+  PalmCache& pc = out.palm;
   for (int si = 0; si < kNumSolids; ++si) {
     const Outline& o = out.outlines[si];
     if (o.size < 3) continue;
+    if (si == kPalmSolid && out.palm_reused) {
+      for (size_t i = 0; i < pc.rows.size(); i += 2) {
+        if (pc.rows[i + 1] <= pc.rows[i]) continue;
+        const int r = pc.row_first + int(i / 2) - row0;
+        int* slot = iv + 2 * (size_t(r) * kNumSolids + count[r]++);
+        slot[0] = pc.rows[i];
+        slot[1] = pc.rows[i + 1];
+      }
+      continue;
+    }
     // This solid's rows (pixel centres y in [y_min, y_max]), relative to row0.
+    // They do not depend on row0 and row1: those bound every solid's rows.
     const int r0 = std::max(row0, int(std::ceil(o.y_min))) - row0;
     const int r1 = std::min(row1, int(std::floor(o.y_max))) - row0;
+    const bool palm = si == kPalmSolid && out.palm_recording;
+    if (palm) {
+      pc.row_first = r0 + row0;
+      pc.rows.assign(size_t(std::max(0, 2 * (r1 - r0 + 1))), 0);
+      pc.has_rows = true;
+    }
     if (r0 > r1) continue;
     const double y_first = r0 + row0, y_last = r1 + row0;
     for (int r = r0; r <= r1; ++r) {
@@ -684,6 +747,10 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       const int xb = ceil_int(std::clamp(lo[r], 0.0, double(W)));
       const int xe = std::min(W, floor_int(std::clamp(hi[r], -1.0, double(W))) + 1);
       if (xe <= xb) continue;
+      if (palm) {
+        pc.rows[size_t(2 * (r - r0))] = xb;
+        pc.rows[size_t(2 * (r - r0) + 1)] = xe;
+      }
       int* slot = iv + 2 * (size_t(r) * kNumSolids + count[r]++);
       slot[0] = xb;
       slot[1] = xe;

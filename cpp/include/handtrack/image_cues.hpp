@@ -118,6 +118,10 @@ struct Observation {
   // 0 = |F|. A tracker can set the hand's expected area here, so that
   // skin-coloured clutter in F does not weaken the term (Likelihood).
   double reference_area_px = 0.0;
+  // Distinct for every observation built by from_frame / from_maps (copies
+  // share it); 0 for one assembled by hand. Keys per-observation caches
+  // (EdgeSumMemo): the maps must not change once built.
+  uint64_t id = 0;
 
   // Edge map from the frame (blur, Sobel, Canny); the foreground is given
   // (nonzero = foreground), e.g. from SkinModel::classify or a background

@@ -80,9 +80,12 @@ class LikelihoodModel {
   // C exp(-s² / 2σ_e²) with C = 1/(√(2π) σ_e q λ), at index s + W.
   const double* step_weights() const { return weights_.data(); }
   double cos_tolerance() const { return cos_tolerance_; }
+  // Distinct for every model constructed (copies share it: same config).
+  uint64_t id() const { return id_; }
 
  private:
   LikelihoodConfig config_;
+  uint64_t id_ = 0;
   std::array<double, 2 * kMaxSearchPx + 1> weights_{};
   double cos_tolerance_ = 0.0;
 };
@@ -137,6 +140,12 @@ double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, i
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
                                  int sample_count, const RowSpan* spans, int span_count,
                                  const LikelihoodModel& model) noexcept;
+// The same, taking the edge sums of the first memo->sums.size() samples from
+// `memo` where known and recording them there where not (same result; the
+// caller keeps the memo valid for obs, model and those samples).
+LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
+                                 int sample_count, const RowSpan* spans, int span_count,
+                                 const LikelihoodModel& model, EdgeSumMemo* memo) noexcept;
 // log p(z | x) = edge_weight Σ_k log p_k + silhouette_weight log p_s.
 double log_likelihood(const Observation& obs, const EdgeSample* samples, int sample_count,
                       const RowSpan* spans, int span_count, const LikelihoodModel& model) noexcept;

@@ -40,6 +40,9 @@ struct ProjectionConfig {
   // polygons. Same outlines (tests compare the two), only slower: for tests
   // and benchmarks. The palm slab always uses the general hull.
   bool general_hull = false;
+  // Reuse the palm between calls while the global pose is unchanged
+  // (PalmCache). Same results; off only to measure what it saves.
+  bool reuse_palm = true;
   void validate() const;
 };
 
@@ -60,6 +63,29 @@ struct Outline {
   double z_max_mm = 0;  // farthest outline vertex
 };
 
+// An edge sample before the occlusion test, in the precision the test uses.
+struct OutlinePoint {
+  Eigen::Vector2d px;
+  double depth_mm = 0;
+  int8_t cap = -1;  // the cap the outline edge lies on, -1 for a lateral edge
+};
+
+// What projection keeps of the palm between calls on one workspace. A finger
+// search holds the global pose, so the palm's outline, sample points and
+// silhouette rows stay the same from one evaluation to the next; they are
+// recorded the second time in a row the palm's corners are the same, and
+// reused while they stay bitwise those (and the Projector the same). Only
+// the palm samples' occlusion is tested again.
+struct PalmCache {
+  uint64_t projector_id = 0;  // Projector::id() it was computed by; 0: nothing cached
+  std::array<Eigen::Vector3d, 8> corners;
+  bool has_points = false, has_rows = false;
+  std::vector<OutlinePoint> points;  // the palm's edge samples
+  std::vector<EdgeSample> samples;   // the same as stored (visibility aside)
+  int row_first = 0;                 // image row of rows[0]
+  std::vector<int> rows;             // [x_begin, x_end) per row; x_end <= x_begin: none
+};
+
 // Everything projection produces for one state. Reused across calls: after
 // the first call nothing is allocated.
 struct ProjectedHand {
@@ -68,6 +94,13 @@ struct ProjectedHand {
   EdgeSamples samples;    // K samples, solid-major
   Silhouette silhouette;  // clipped to the image
   int num_visible = 0;
+  // The last project() reused the palm from `palm` (its samples are
+  // samples[0 : samples_per_solid()[kPalmSolid]], solid-major), or recorded
+  // it there (the second call in a row with the same palm).
+  bool palm_reused = false, palm_recording = false;
+  PalmCache palm;
+  // The palm samples' edge sums while the palm is reused (HandEvaluator).
+  EdgeSumMemo palm_edge_sums;
   // Scratch for the silhouette: per row, each solid's interval and extents.
   std::vector<int> row_intervals, row_count;
   std::vector<double> row_lo, row_hi;
@@ -82,6 +115,9 @@ class Projector {
   const ProjectionConfig& config() const { return config_; }
   // Edge samples allotted to each solid (sums to config.num_samples).
   const std::array<int, kNumSolids>& samples_per_solid() const { return samples_per_solid_; }
+  // Distinct for every Projector constructed (copies share it: same model,
+  // camera and config); keys what a workspace caches (PalmCache).
+  uint64_t id() const { return id_; }
 
   // Forward kinematics + outlines + edge samples + occlusion + silhouette.
   void project(const double* state, ProjectedHand& out) const;
@@ -101,6 +137,7 @@ class Projector {
   Camera camera_;
   ProjectionConfig config_;
   std::array<int, kNumSolids> samples_per_solid_{};
+  uint64_t id_ = 0;
   // cos/sin of 2 pi i / m for every m in [4, circle_points], m's table at
   // offset circle_offset_[m]; sagitta_[m] = 1 - cos(pi / m).
   std::vector<double> cos_, sin_;

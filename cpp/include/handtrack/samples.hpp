@@ -17,6 +17,15 @@ struct EdgeSample {
   bool visible = true;       // false: hidden behind a nearer solid
 };
 
+// The edge term's Σ_m C exp(...) (p_k - 1, Sec. 5) of the first sums.size()
+// samples, remembered between evaluations whose samples there are the same
+// (the palm's while it is reused, PalmCache); NaN: not computed yet. Valid
+// for one observation and one likelihood model (their id()s).
+struct EdgeSumMemo {
+  uint64_t observation = 0, model = 0;
+  std::vector<double> sums;
+};
+
 // Pixels [x_begin, x_end) of row y belong to the silhouette. A silhouette is a
 // list of spans sorted by (y, x_begin), non-overlapping, clipped to the image.
 struct RowSpan {
