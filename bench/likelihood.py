@@ -10,8 +10,10 @@ HandEvaluator.log_likelihood on one core and on all cores, at 320x240 and
 In the same run, a straightforward reference: the same C++ projection
 (outlines, edge samples), then full-frame cv2.fillPoly rasterisation,
 cv2.bitwise_xor and cv2.countNonZero for the silhouette term, and the
-per-sample normal search in numpy for the edge term. The last line printed
-is one JSON object of named figures.
+per-sample normal search in numpy for the edge term. Then what reusing the
+palm saves (ProjectionConfig.reuse_palm) on a finger search's states, whose
+global pose is held, and on states whose global pose moves. The last line
+printed is one JSON object of named figures.
 
     python bench/likelihood.py [--states 2000] [--repeats 3]
 """
@@ -147,7 +149,51 @@ def main() -> None:
             f"{size[0]}x{size[1]:<4} {K:>4} {us1:>15.2f} {len(states) / t1:>15.0f} "
             f"{len(states) / tn:>12.0f} {usr:>12.1f} {usr / us1:>7.1f}x"
         )
+    palm_reuse(args, figures, rng)
     print(json.dumps(figures))
+
+
+def palm_reuse(args, figures, rng) -> None:
+    """What reusing the palm (ProjectionConfig.reuse_palm) saves where a finger search
+    evaluates: the global pose held, the fingers perturbed. Same scene (320x240, K =
+    200); the two evaluators give identical values. One core, CPU time of the two
+    asked in turn, median of the per-round ratios (the box is shared)."""
+    proj, obs, x = make_scene((320, 240), 200)
+    cfg = ht.LikelihoodConfig()
+    off_cfg = ht.ProjectionConfig()
+    off_cfg.reuse_palm = False
+    on = _core.HandEvaluator(proj, cfg)
+    off = _core.HandEvaluator(ht.Projector(proj.model, proj.camera, off_cfg), cfg)
+    held = np.tile(x, (args.states, 1))
+    held[:, 6:] += rng.normal(0, math.radians(9), (args.states, 20))
+    held = np.clip(held, ht.DOF_LOWER, ht.DOF_UPPER)
+    mixed = perturbed(x, args.states, rng)
+    for name, states in (("fingers", held), ("mixed", mixed)):
+        assert np.array_equal(
+            on.log_likelihood(obs, states, num_threads=1),
+            off.log_likelihood(obs, states, num_threads=1),
+        )
+        ratios, t_on, t_off = [], [], []
+        for r in range(10 * args.repeats):
+            order = (on, off) if r % 2 else (off, on)
+            t = {}
+            for ev in order:
+                t0 = time.process_time()
+                ev.log_likelihood(obs, states, num_threads=1)
+                t[ev is on] = time.process_time() - t0
+            ratios.append(t[False] / t[True])
+            t_on.append(t[True])
+            t_off.append(t[False])
+        us_on = float(np.median(t_on)) / len(states) * 1e6
+        us_off = float(np.median(t_off)) / len(states) * 1e6
+        ratio = float(np.median(ratios))
+        figures[f"us_per_eval_1core_320x240_{name}_palm_reused"] = round(us_on, 2)
+        figures[f"us_per_eval_1core_320x240_{name}_palm_recomputed"] = round(us_off, 2)
+        figures[f"palm_reuse_speedup_320x240_{name}"] = round(ratio, 3)
+        print(
+            f"palm reuse, {name} states (global pose {'held' if name == 'fingers' else 'moved'}): "
+            f"{us_off:.2f} -> {us_on:.2f} us/eval on one core, {ratio:.3f}x"
+        )
 
 
 if __name__ == "__main__":

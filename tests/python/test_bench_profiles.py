@@ -1,4 +1,5 @@
-"""bench/frame_profile.py, likelihood_bias.py and track_anatomy.py end to end on a tiny budget."""
+"""bench/frame_profile.py, likelihood.py, likelihood_bias.py and track_anatomy.py end to end on a
+tiny budget."""
 
 import json
 import subprocess
@@ -62,3 +63,13 @@ def test_track_anatomy_compares_the_estimate_with_the_truth(tmp_path):
     # a bounded amount, and the rotation error is a few degrees.
     assert all(abs(f[k]) < 300 for k in ("true_g_minus_estimate", "true_theta_minus_estimate"))
     assert len(f["rot_err_rms_deg"]) == 3 and max(f["rot_err_rms_deg"]) < 15, f
+
+
+def test_likelihood_bench_names_its_figures_and_checks_the_palm_reuse():
+    # The script itself asserts that the reference computes the same terms and that
+    # the evaluators with and without the palm reuse give identical values.
+    f = run("likelihood.py", "--states", "40", "--reference-states", "4", "--repeats", "1")
+    for tag in ("320x240", "320x240_K100", "320x240_K400", "640x480"):
+        assert f[f"us_per_eval_1core_{tag}"] > 0 and f[f"speedup_vs_reference_{tag}"] > 0, tag
+    for name in ("fingers", "mixed"):
+        assert f[f"palm_reuse_speedup_320x240_{name}"] > 0, f
