@@ -1,13 +1,13 @@
 #include "handtrack/image_cues.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/background_segm.hpp>
 #include <string>
 
 #include "handtrack/error.hpp"
+#include "handtrack/samples.hpp"
 
 namespace handtrack {
 namespace {
@@ -119,8 +119,7 @@ Observation start(int width, int height, int pad_px, const cv::Mat& foreground) 
   obs.grad_unit_padded = make_padded(foreground, pad_px, CV_32FC2);
   obs.foreground = to_01(foreground);
   fill_prefix(obs);
-  static std::atomic<uint64_t> next_id{1};
-  obs.id = next_id++;
+  obs.id = new_instance_id();
   return obs;
 }
 

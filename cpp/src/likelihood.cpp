@@ -1,7 +1,6 @@
 #include "handtrack/likelihood.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <string>
 
@@ -169,8 +168,7 @@ LikelihoodModel::LikelihoodModel(const LikelihoodConfig& config) : config_(confi
   for (int s = -W; s <= W; ++s)
     weights_[s + W] = c * std::exp(-double(s) * s / (2.0 * config.sigma_e_px * config.sigma_e_px));
   cos_tolerance_ = std::cos(config.orientation_tolerance_rad);
-  static std::atomic<uint64_t> next_id{1};
-  id_ = next_id++;
+  id_ = new_instance_id();
 }
 
 double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, int count,

@@ -2,7 +2,6 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -383,8 +382,7 @@ Projector::Projector(const HandModel& model, const Camera& camera, const Project
     : model_(model), camera_(camera), config_(config) {
   camera_.validate();
   config_.validate();
-  static std::atomic<uint64_t> next_id{1};
-  id_ = next_id++;
+  id_ = new_instance_id();
   // Largest-remainder share of K, at least 4 per solid.
   const auto perim = nominal_perimeters(model_.shape());
   const double total = std::accumulate(perim.begin(), perim.end(), 0.0);
@@ -580,9 +578,9 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
     // to the hand wherever the neighbour covers it, whatever the depths.
     const int child = (si != kPalmSolid && (si - 1) % kBonesPerDigit < 2) ? si + 1 : -1;
     PalmCache& pc = out.palm;
-    const bool cached = si == kPalmSolid && out.palm_reused;
-    const bool fill = si == kPalmSolid && out.palm_recording;
-    if (fill) {
+    const bool reused = si == kPalmSolid && out.palm_reused;
+    const bool record = si == kPalmSolid && out.palm_recording;
+    if (record) {
       pc.points.resize(size_t(n));
       pc.samples.resize(size_t(n));
     }
@@ -600,11 +598,11 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
                        : Eigen::Vector2d(1, 0);
       cap = o.cap[edge] == o.cap[e1] ? o.cap[edge] : int8_t(-1);
     };
-    if (!cached) enter_edge();
+    if (!reused) enter_edge();
     for (int j = 0; j < n; ++j, ++k) {
       OutlinePoint pt;
       EdgeSample& es = out.samples[k];
-      if (cached) {
+      if (reused) {
         pt = pc.points[size_t(j)];
         es = pc.samples[size_t(j)];
       } else {
@@ -627,7 +625,7 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
         es.ny = float(-d.x());
         es.depth_mm = float(pt.depth_mm);
         es.solid = int16_t(si);
-        if (fill) {
+        if (record) {
           pc.points[size_t(j)] = pt;
           pc.samples[size_t(j)] = es;
         }
@@ -656,7 +654,7 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
       es.visible = !hidden;
       visible += !hidden;
     }
-    if (fill) pc.has_points = true;
+    if (record) pc.has_points = true;
   }
   out.num_visible = visible;
 }
@@ -708,8 +706,8 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
     // They do not depend on row0 and row1: those bound every solid's rows.
     const int r0 = std::max(row0, int(std::ceil(o.y_min))) - row0;
     const int r1 = std::min(row1, int(std::floor(o.y_max))) - row0;
-    const bool palm = si == kPalmSolid && out.palm_recording;
-    if (palm) {
+    const bool record = si == kPalmSolid && out.palm_recording;
+    if (record) {
       pc.row_first = r0 + row0;
       pc.rows.assign(size_t(std::max(0, 2 * (r1 - r0 + 1))), 0);
       pc.has_rows = true;
@@ -747,7 +745,7 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       const int xb = ceil_int(std::clamp(lo[r], 0.0, double(W)));
       const int xe = std::min(W, floor_int(std::clamp(hi[r], -1.0, double(W))) + 1);
       if (xe <= xb) continue;
-      if (palm) {
+      if (record) {
         pc.rows[size_t(2 * (r - r0))] = xb;
         pc.rows[size_t(2 * (r - r0) + 1)] = xe;
       }

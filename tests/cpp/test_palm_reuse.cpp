@@ -22,15 +22,7 @@ namespace {
 
 using State = std::array<double, kStateDim>;
 
-Camera camera() {
-  Camera c;
-  c.width = 320;
-  c.height = 240;
-  c.fx = c.fy = 300;
-  c.cx = 159.5;
-  c.cy = 119.5;
-  return c;
-}
+Camera camera() { return Camera(320, 240, 300, 300, 159.5, 119.5); }
 
 // A hand in view: rotation uniform on SO(3), the wrist 300..500 mm away near
 // the optical axis.

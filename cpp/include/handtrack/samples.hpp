@@ -3,6 +3,7 @@
 // (x right, y down, origin at the centre of the top-left pixel).
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <vector>
 
@@ -16,6 +17,13 @@ struct EdgeSample {
   int16_t solid = 0;         // index of the solid whose outline it lies on
   bool visible = true;       // false: hidden behind a nearer solid
 };
+
+// A process-wide counter, distinct on every call (thread-safe): the ids of
+// Projector, LikelihoodModel and Observation that key the caches below.
+inline uint64_t new_instance_id() {
+  static std::atomic<uint64_t> next{1};
+  return next++;
+}
 
 // The edge term's Σ_m C exp(...) (p_k - 1, Sec. 5) of the first sums.size()
 // samples, remembered between evaluations whose samples there are the same
