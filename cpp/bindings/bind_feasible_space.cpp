@@ -138,6 +138,31 @@ Immutable; queries are thread-safe and release the GIL.)doc")
           py::arg("theta"), py::arg("k"), py::kw_only(), py::arg("num_threads") = 0,
           "k nearest samples, nearest first: (indices (M, k) int64, Euclidean distances (M, k)).")
       .def(
+          "nearest_set",
+          [](const FeasibleSpace& fs, const py::handle& theta, int k, int num_threads) {
+            const bool single = py::array::ensure(theta) && py::array::ensure(theta).ndim() == 1;
+            auto q = as_rows(theta, fs.dim(), "theta");
+            require_finite(q, "theta");
+            require_bounded(q, "theta", kMaxCoordinate);
+            if (k < 1 || k > fs.size())
+              throw py::value_error("k: expected 1 <= k <= " + std::to_string(fs.size()) +
+                                    ", got " + std::to_string(k));
+            RowMatrixXi idx(q.shape(0), k);
+            {
+              py::gil_scoped_release release;
+              fs.nearest_set_batch(rows_view(q), k, idx, num_threads);
+            }
+            Eigen::Matrix<std::int64_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> out =
+                idx.cast<std::int64_t>();
+            if (single) return py::cast(Eigen::Matrix<std::int64_t, Eigen::Dynamic, 1>(out.row(0)));
+            return py::cast(out);
+          },
+          py::arg("theta"), py::arg("k"), py::kw_only(), py::arg("num_threads") = 0,
+          R"doc(The k nearest samples of each row as a set: indices (M, k) int64 in
+increasing order (not nearest first). Brute force, for large k (thousands);
+float32 distances summed in a fixed order, ties at the k-th distance to the
+lowest index, so the set is the same on every x86-64 CPU and thread count.)doc")
+      .def(
           "save",
           [](const FeasibleSpace& fs, const py::object& path) {
             const std::string p = py::str(py::module_::import("os").attr("fspath")(path));

@@ -2,6 +2,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -54,6 +55,38 @@ void require_finite_row(const double* x, int n, const char* name) {
                     std::to_string(j));
 }
 
+// The k-th smallest (k >= 1) of d[0, n), all finite, exactly. std::nth_element
+// alone costs ~10 cycles an element here (its partition branches are coin
+// flips); so first a threshold from every 16th element a little above the
+// k-th's expected rank, then one branch-free pass keeps what lies at or below
+// it, and nth_element runs on those few. If they are fewer than k (a rare bad
+// sample), the whole array.
+float kth_smallest(const float* d, std::ptrdiff_t n, std::ptrdiff_t k,
+                   std::vector<float>& scratch) {
+  constexpr std::ptrdiff_t kStride = 16;
+  scratch.resize(size_t(n));
+  const std::ptrdiff_t m = n / kStride;
+  if (m >= 64) {
+    for (std::ptrdiff_t i = 0; i < m; ++i) scratch[size_t(i)] = d[i * kStride];
+    const std::ptrdiff_t r = k / kStride;
+    const std::ptrdiff_t rank = std::min(m - 1, r + 3 * std::ptrdiff_t(std::sqrt(double(r))) + 8);
+    std::nth_element(scratch.begin(), scratch.begin() + rank, scratch.begin() + m);
+    const float bound = scratch[size_t(rank)];
+    std::ptrdiff_t c = 0;
+    for (std::ptrdiff_t i = 0; i < n; ++i) {
+      scratch[size_t(c)] = d[i];
+      c += d[i] <= bound;
+    }
+    if (c >= k) {
+      std::nth_element(scratch.begin(), scratch.begin() + (k - 1), scratch.begin() + c);
+      return scratch[size_t(k - 1)];
+    }
+  }
+  std::copy(d, d + n, scratch.begin());
+  std::nth_element(scratch.begin(), scratch.begin() + (k - 1), scratch.end());
+  return scratch[size_t(k - 1)];
+}
+
 }  // namespace
 
 struct FeasibleSpace::Impl {
@@ -61,11 +94,21 @@ struct FeasibleSpace::Impl {
   std::ptrdiff_t size = 0;
   FeasibleIndexParams params;
   std::vector<double> data;  // (size, dim) row-major; FLANN points into it
+  // The samples again as float32, (dim, size) column by column: the layout the
+  // brute-force distances of nearest_set_batch vectorise over.
+  std::vector<float> columns;
+  double max_abs = 0;  // largest |coordinate| of any sample
   std::unique_ptr<Index> index;
   flann::SearchParams search;
 
   Impl(std::vector<double> samples, std::ptrdiff_t n, int d, const FeasibleIndexParams& p)
-      : dim(d), size(n), params(p), data(std::move(samples)) {
+      : dim(d), size(n), params(p), data(std::move(samples)), columns(data.size()) {
+    for (std::ptrdiff_t i = 0; i < size; ++i)
+      for (int j = 0; j < dim; ++j) {
+        const double v = data[size_t(i) * size_t(dim) + size_t(j)];
+        columns[size_t(j) * size_t(size) + size_t(i)] = float(v);
+        max_abs = std::max(max_abs, std::abs(v));
+      }
     flann::Matrix<double> m(data.data(), size_t(size), size_t(dim));
     if (p.type == FeasibleIndexParams::Type::kKdTreeSingleExact)
       index = std::make_unique<flann::KDTreeSingleIndex<Distance>>(m, to_flann(p));
@@ -184,6 +227,97 @@ void FeasibleSpace::knn_batch(const ConstRowMatrixRef& queries, int k,
       for (int j = 0; j < k; ++j) {
         indices(i, j) = int(idx[size_t(j)]);
         dist2(i, j) = d[size_t(j)];
+      }
+    }
+  }
+}
+
+void FeasibleSpace::nearest_set_batch(const ConstRowMatrixRef& queries, int k,
+                                      Eigen::Ref<RowMatrixXi> indices, int num_threads) const {
+  require(queries.cols() == impl_->dim, "queries", "(M, " + std::to_string(impl_->dim) + ")",
+          "(" + std::to_string(queries.rows()) + ", " + std::to_string(queries.cols()) + ")");
+  require(k >= 1 && k <= impl_->size, "k", "1 <= k <= " + std::to_string(impl_->size),
+          std::to_string(k));
+  require(indices.rows() == queries.rows() && indices.cols() == k, "indices",
+          "(M, k) matching queries", "a different shape");
+  const std::ptrdiff_t m = queries.rows(), n = impl_->size;
+  const int dim = impl_->dim;
+  const auto row = [&](std::ptrdiff_t i) { return queries.data() + i * queries.outerStride(); };
+  for (std::ptrdiff_t i = 0; i < m; ++i) require_finite_row(row(i), dim, "queries");
+  // Beyond this a float32 sum of dim squared differences could overflow (and
+  // inf - inf would give NaN, which nth_element cannot order).
+  const double limit = 1e18 / std::sqrt(double(dim));
+  double max_abs = 0;
+  for (std::ptrdiff_t i = 0; i < m; ++i)
+    for (int j = 0; j < dim; ++j) max_abs = std::max(max_abs, std::abs(row(i)[j]));
+  if (impl_->max_abs > limit || max_abs > limit)
+    throw_invalid("nearest_set: expected samples and queries within +-" + std::to_string(limit) +
+                  " (float32 distances), got " + std::to_string(std::max(impl_->max_abs, max_abs)));
+  const float* columns = impl_->columns.data();
+  // Queries in groups, samples in blocks: a block of a column is read from
+  // memory once per group, and the group's distances for it stay in L1.
+  constexpr int kGroup = 4;
+  constexpr std::ptrdiff_t kBlock = 256;
+  const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
+#pragma omp parallel num_threads(threads) if (m > 1)
+  {
+    std::vector<float> d(size_t(kGroup) * size_t(n)), scratch;
+    std::vector<int> picked;
+#pragma omp for schedule(dynamic, 1)
+    for (std::ptrdiff_t g = 0; g < m; g += kGroup) {
+      const int group = int(std::min<std::ptrdiff_t>(kGroup, m - g));
+      // Sum_j (s_j - theta_j)^2 added in the order j = 0..dim-1 for every
+      // sample: the compiler vectorises across samples, so the rounding is the
+      // same on every x86-64 CPU (no kernel chosen at run time).
+      for (std::ptrdiff_t i0 = 0; i0 < n; i0 += kBlock) {
+        const std::ptrdiff_t i1 = std::min(n, i0 + kBlock);
+        for (int r = 0; r < group; ++r) {
+          float* dr = d.data() + size_t(r) * size_t(n);
+          const double* theta = row(g + r);
+          std::fill(dr + i0, dr + i1, 0.0f);
+          // Four columns per pass (fewer loads and stores of dr), still added
+          // one after the other.
+          int j = 0;
+          for (; j + 4 <= dim; j += 4) {
+            const float* c0 = columns + size_t(j) * size_t(n);
+            const float *c1 = c0 + n, *c2 = c1 + n, *c3 = c2 + n;
+            const float t0 = float(theta[j]), t1 = float(theta[j + 1]), t2 = float(theta[j + 2]),
+                        t3 = float(theta[j + 3]);
+            for (std::ptrdiff_t i = i0; i < i1; ++i) {
+              float v = dr[i];
+              v += (c0[i] - t0) * (c0[i] - t0);
+              v += (c1[i] - t1) * (c1[i] - t1);
+              v += (c2[i] - t2) * (c2[i] - t2);
+              v += (c3[i] - t3) * (c3[i] - t3);
+              dr[i] = v;
+            }
+          }
+          for (; j < dim; ++j) {
+            const float* c = columns + size_t(j) * size_t(n);
+            const float t = float(theta[j]);
+            for (std::ptrdiff_t i = i0; i < i1; ++i) dr[i] += (c[i] - t) * (c[i] - t);
+          }
+        }
+      }
+      for (int r = 0; r < group; ++r) {
+        // The k-th smallest distance, then one pass in index order: every
+        // sample nearer than it, and of those exactly as far the lowest indices.
+        const float* dr = d.data() + size_t(r) * size_t(n);
+        const float kth = kth_smallest(dr, n, k, scratch);
+        // Of the samples exactly as far as the k-th, as many as fit.
+        int ties = k;
+        for (std::ptrdiff_t i = 0; i < n; ++i) ties -= dr[i] < kth;
+        // Branch-free (a sample is taken with odds k / n): every index is
+        // written, the count moves on when it is taken; slot k is a spare.
+        picked.resize(size_t(k) + 1);
+        int out = 0;
+        for (std::ptrdiff_t i = 0; i < n; ++i) {
+          const bool tie = dr[i] == kth && ties > 0;
+          picked[size_t(out)] = int(i);
+          out += (dr[i] < kth) | tie;
+          ties -= tie;
+        }
+        for (int j = 0; j < k; ++j) indices(g + r, j) = picked[size_t(j)];
       }
     }
   }

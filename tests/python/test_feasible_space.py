@@ -105,3 +105,64 @@ def test_bad_input_raises_clear_errors(tmp_path):
         handtrack.FeasibleSpace.load(tmp_path / "junk.bin")
     with pytest.raises(ValueError, match="cannot open"):
         handtrack.FeasibleSpace.load(tmp_path / "missing.bin")
+
+
+def exact_set_bounds(samples, q, k):
+    """The float64 distances of q to every sample and the k-th smallest: a float32
+    answer must hold every sample clearly nearer and none clearly farther."""
+    d = ((samples - q) ** 2).sum(axis=1)
+    return d, np.partition(d, k - 1)[k - 1]
+
+
+@pytest.mark.parametrize("k", [1, 20, 3000, 20000, 42689])
+@needs_data
+def test_nearest_set_is_the_exact_set_on_the_glove_data(real_glove, k):
+    """On the real glove set: the k nearest by float64 distances (numpy, every
+    sample), in increasing index order; the same on one thread and on two."""
+    rng = np.random.default_rng(4)
+    fs = handtrack.FeasibleSpace(real_glove)
+    k = min(k, fs.size)
+    q = queries_near(real_glove, 25, rng)
+    got = fs.nearest_set(q, k)
+    assert got.shape == (25, k) and got.dtype == np.int64
+    np.testing.assert_array_equal(got, fs.nearest_set(q, k, num_threads=1))
+    for row, theta in zip(got, q):
+        assert np.all(np.diff(row) > 0)
+        d, kth = exact_set_bounds(real_glove, theta, k)
+        assert np.isin(np.flatnonzero(d < kth * (1 - 1e-5)), row).all()
+        assert np.all(d[row] <= kth * (1 + 1e-5))
+
+
+def test_nearest_set_ties_go_to_the_lowest_indices_and_shapes():
+    """Exactly equidistant samples at the k-th distance: the lowest indices are
+    taken. A single row gives a 1-D answer; k = size gives every index."""
+    rng = np.random.default_rng(5)
+    s = rng.normal(size=(5000, 20))
+    s[100:4100] = s[7]  # 4,000 copies of one sample, ...
+    q = s[7] + 0.25  # ... all exactly as far from q: the k-th falls among them
+    d = ((s - q) ** 2).sum(axis=1)
+    nearer = np.count_nonzero(d < d[7])
+    fs = handtrack.FeasibleSpace(s)
+    k = nearer + 50
+    got = fs.nearest_set(q, k)
+    assert got.shape == (k,)
+    copies = np.concatenate([[7], np.arange(100, 4100)])
+    np.testing.assert_array_equal(np.intersect1d(got, copies), copies[:50])
+    np.testing.assert_array_equal(fs.nearest_set(q[None], 5000)[0], np.arange(5000))
+
+
+def test_nearest_set_bad_input():
+    fs = handtrack.FeasibleSpace(np.random.default_rng(0).normal(size=(10, 20)))
+    with pytest.raises(ValueError, match="k: expected 1 <= k <= 10"):
+        fs.nearest_set(np.zeros(20), 0)
+    with pytest.raises(ValueError, match="k: expected 1 <= k <= 10"):
+        fs.nearest_set(np.zeros(20), 11)
+    with pytest.raises(ValueError, match=r"theta: expected shape \(N, 20\)"):
+        fs.nearest_set(np.zeros((2, 21)), 3)
+    with pytest.raises(ValueError, match="theta: expected finite"):
+        fs.nearest_set(np.full(20, np.nan), 3)
+    with pytest.raises(ValueError, match="float32 distances"):
+        fs.nearest_set(np.full(20, 1e30), 3)
+    huge = handtrack.FeasibleSpace(np.full((4, 20), 1e30))
+    with pytest.raises(ValueError, match="float32 distances"):
+        huge.nearest_set(np.zeros(20), 2)

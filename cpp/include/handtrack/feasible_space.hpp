@@ -71,6 +71,16 @@ class FeasibleSpace {
   void knn_batch(const ConstRowMatrixRef& queries, int k, Eigen::Ref<RowMatrixXi> indices,
                  Eigen::Ref<RowMatrixXd> dist2, int num_threads = 0) const;
 
+  // The k nearest samples of each query as a set: (M, k) indices in increasing
+  // order, not nearest first. By brute force, for large k (thousands: several
+  // per cent of Ψ, where a kd-tree would visit most leaves anyway). Distances
+  // in float32, sum_j (s_j - θ_j)² added in the order j = 0..dim-1; of samples
+  // exactly as far as the k-th, the lowest indices. So the set is the same on
+  // every x86-64 CPU and for any thread count (a BLAS product or numpy's
+  // SIMD-dispatched argpartition are not).
+  void nearest_set_batch(const ConstRowMatrixRef& queries, int k, Eigen::Ref<RowMatrixXi> indices,
+                         int num_threads = 0) const;
+
   // Binary file: a small header, the samples, then FLANN's own index
   // serialisation, so a randomized forest is reproduced exactly on load; a
   // trailer (length + FNV-1a hash) lets load() refuse damaged files with
