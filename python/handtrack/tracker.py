@@ -99,15 +99,59 @@ def rotvecs_near(rotations: Rotation, reference: np.ndarray) -> np.ndarray:
     return np.where((closer & (angle[:, 0] > 1e-12))[:, None], twin, r)
 
 
+def random_rotations(rng: np.random.Generator, m: int, n: int) -> np.ndarray:
+    """(m, n, n) uniformly (Haar) distributed orthogonal matrices: Gaussian matrices
+    orthonormalised column by column, i.e. the Q of their QR decomposition with a
+    positive diagonal in R (Mezzadri 2007). Classical Gram-Schmidt, one pass (orthogonal to
+    ~1e-11 at n = 26: plenty for simplex directions), in numpy's elementwise
+    products and sums rather than
+    ``np.linalg.qr``: LAPACK's result depends on the BLAS kernel OpenBLAS picks for the
+    CPU (measured: ``OPENBLAS_CORETYPE=Sandybridge`` changed it), and so would the
+    track."""
+    a = rng.standard_normal((m, n, n))
+    q = np.empty_like(a)
+    for j in range(n):
+        v = a[:, :, j]
+        if j:
+            coeffs = np.sum(q[:, :, :j] * v[:, :, None], axis=1)  # (m, j)
+            v = v - np.sum(q[:, :, :j] * coeffs[:, None, :], axis=2)
+        q[:, :, j] = v / np.sqrt(np.sum(v * v, axis=1, keepdims=True))
+    return q
+
+
+def mean_rotation(rotations: Rotation, weights: np.ndarray) -> Rotation:
+    """Markley et al.'s weighted mean (what ``Rotation.mean`` computes): the unit
+    quaternion q maximising sum_i w_i (q_i . q)^2, the principal eigenvector of
+    M = sum_i w_i q_i q_i^T. Found by squaring M (normalised) until it is the projector
+    onto that eigenvector, in numpy's elementwise products and sums: scipy's
+    ``Rotation.mean`` calls LAPACK's eigensolver, whose last bits depend on the BLAS
+    kernel OpenBLAS picks for the CPU (measured with ``OPENBLAS_CORETYPE``)."""
+    q = np.atleast_2d(rotations.as_quat())
+    w = np.asarray(weights, float)
+    m = np.sum(w[:, None, None] * q[:, :, None] * q[:, None, :], axis=0)
+    # Each squaring squares the ratio of the second eigenvalue to the first.
+    for _ in range(64):
+        m = m / np.max(np.abs(m))
+        squared = np.sum(m[:, :, None] * m[None, :, :], axis=1)
+        squared /= np.max(np.abs(squared))
+        done = np.max(np.abs(squared - m)) < 1e-15
+        m = squared
+        if done:
+            break
+    # The projector's column with the largest diagonal entry spans the eigenvector.
+    v = m[:, int(np.argmax(np.diagonal(m)))]
+    return Rotation.from_quat(v / np.sqrt(np.sum(v * v)))
+
+
 def average_states(states: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Weighted mean of states (N, 26): rotations averaged as quaternions (Markley's
-    method via scipy), translation and angles arithmetically. The mean's rotation
-    vector is the one nearest to the heaviest state's (``rotvecs_near``), so a mean of
-    vectors longer than pi does not flip to the short twin."""
+    method, ``mean_rotation``), translation and angles arithmetically. The mean's
+    rotation vector is the one nearest to the heaviest state's (``rotvecs_near``), so a
+    mean of vectors longer than pi does not flip to the short twin."""
     w = np.asarray(weights, float)
     w = w / w.sum()
     out = np.einsum("n,nd->d", w, states)
-    mean = Rotation.from_rotvec(states[:, 0:3]).mean(weights=w)
+    mean = mean_rotation(Rotation.from_rotvec(states[:, 0:3]), w)
     out[0:3] = rotvecs_near(mean, states[int(np.argmax(w)), 0:3])[0]
     return out
 
@@ -156,7 +200,7 @@ class Tracker:
         if feasible is not None and feasible.dim != 20:
             raise ValueError(f"feasible: expected 20 finger angles per sample, got {feasible.dim}")
         self.feasible = feasible
-        self._samples = None  # Psi's samples (and float32 copies), loaded on first use
+        self._samples = None  # Psi's samples, loaded on first use
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.skin = None
@@ -375,9 +419,7 @@ class Tracker:
         camera frame instead of adding to its vector (see TrackerConfig)."""
         m, n = starts.shape
         rng = self.rng if rng is None else rng
-        q, r = np.linalg.qr(rng.standard_normal((m, n, n)))
-        q *= np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]  # uniform random rotations
-        offsets = np.transpose(q, (0, 2, 1)) * steps
+        offsets = np.transpose(random_rotations(rng, m, n), (0, 2, 1)) * steps
         simplices = np.repeat(starts[:, None, :], n + 1, axis=1)
         simplices[:, 1:, :] += offsets
         if rotation and self.config.rotation_steps == "tangent":
@@ -455,24 +497,22 @@ class Tracker:
     def _psi_samples(self) -> np.ndarray:
         if self._samples is None:
             self._samples = np.asarray(self.feasible.samples)
-            s32 = self._samples.astype(np.float32)
-            self._samples32, self._sq_norms = s32, np.einsum("ij,ij->i", s32, s32)
         return self._samples
 
     def _wide_neighbours(self, theta: np.ndarray, k: int) -> np.ndarray:
-        """Indices (M, k) of the k nearest samples of Psi (unordered) for each theta.
+        """Indices (M, k) of the k nearest samples of Psi for each theta, in increasing
+        order.
 
         Not the FLANN tree: thousands of neighbours are several per cent of Psi, so the
-        tree visits most leaves anyway, and one float32 matrix product over the distinct
-        rows is ~5x faster (k=3000 of 42.7k glove samples, measured)."""
-        self._psi_samples()
+        tree visits most leaves anyway; `FeasibleSpace.nearest_set` does it by brute
+        force on both cores. Its set and order are the same on every CPU, which the
+        float32 BLAS product and numpy's SIMD-dispatched argpartition used here before
+        were not: the draws below index into this list, so the track depended on the
+        CPU (measured: `NPY_DISABLE_CPU_FEATURES=X86_V3` changed it)."""
         uniq, inverse = np.unique(theta, axis=0, return_inverse=True)
-        d = self._sq_norms[None, :] - 2.0 * (uniq.astype(np.float32) @ self._samples32.T)
-        if k >= d.shape[1]:
-            near = np.broadcast_to(np.arange(d.shape[1]), d.shape)
-        else:
-            near = np.argpartition(d, k - 1, axis=1)[:, :k]
-        return near[inverse.reshape(-1)]
+        return self.feasible.nearest_set(uniq, k, num_threads=self.config.threads)[
+            inverse.reshape(-1)
+        ]
 
     def _run(
         self,

@@ -2,6 +2,7 @@
 
 import json
 import os
+import platform
 import signal
 import subprocess
 import sys
@@ -125,6 +126,38 @@ def test_average_states_keeps_the_rotation_vector_next_to_the_heaviest_state():
     assert np.linalg.norm(mean[0:3] - states[2, 0:3]) < np.radians(6)
     scipy_mean = Rotation.from_rotvec(states[:, 0:3]).mean(weights=weights)
     assert (Rotation.from_rotvec(mean[0:3]) * scipy_mean.inv()).magnitude() < 1e-12
+
+
+def test_mean_rotation_equals_scipys_mean():
+    """Against scipy's Rotation.mean (LAPACK's eigensolver): clustered sets like the
+    particles', spread-out ones, and two rotations 170 deg apart."""
+    from handtrack.tracker import mean_rotation
+
+    rng = np.random.default_rng(8)
+    for spread in (0.01, 0.3, 1.5):
+        for _ in range(20):
+            n = int(rng.integers(2, 40))
+            r = Rotation.from_rotvec(rng.normal(0, 1, 3)) * Rotation.from_rotvec(
+                rng.normal(0, spread, (n, 3))
+            )
+            w = rng.random(n)
+            ours = mean_rotation(r, w)
+            assert (ours * r.mean(weights=w).inv()).magnitude() < 1e-9
+    pair = Rotation.from_euler("x", [[85], [-85]], degrees=True)
+    assert abs(mean_rotation(pair, np.array([1.0, 1.0])).magnitude()) < 1e-12
+
+
+def test_random_rotations_are_the_q_of_lapacks_qr():
+    from handtrack.tracker import random_rotations
+
+    for n in (6, 20, 26):
+        q = random_rotations(np.random.default_rng(n), 5, n)
+        ref, r = np.linalg.qr(np.random.default_rng(n).standard_normal((5, n, n)))
+        ref *= np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]
+        np.testing.assert_allclose(q, ref, atol=1e-9)
+        np.testing.assert_allclose(
+            np.einsum("mij,mik->mjk", q, q), np.broadcast_to(np.eye(n), (5, n, n)), atol=1e-9
+        )
 
 
 def test_tracker_likelihood_defaults_survive_a_partial_likelihood_config(tmp_path):
@@ -521,6 +554,45 @@ def test_same_seed_gives_the_same_track(sequence, tmp_path, feasible):
     b = read_result(run_track(sequence, tmp_path, feasible, "b.json", threads=1))
     for fa, fb in zip(a["frames"], b["frames"]):
         assert fa["state"] == fb["state"]
+
+
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 kernels")
+def test_the_track_does_not_depend_on_the_cpu_kernels(sequence, tmp_path):
+    """The same seed gives the same track whichever SIMD kernels numpy and OpenBLAS
+    pick for the CPU: here the default, numpy held to its x86-64-v2 baseline, and
+    OpenBLAS's generic SSE3 kernels (numpy's argpartition order and LAPACK's QR
+    used to change it)."""
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps(FAST))
+    kernels = {
+        "default": {},
+        "numpy x86-64-v2": {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4"},
+        "OpenBLAS Prescott": {"OPENBLAS_CORETYPE": "Prescott"},
+    }
+    states = {}
+    for name, env in kernels.items():
+        out = tmp_path / f"{name}.json"
+        r = _cli(
+            "track",
+            str(sequence / "frames"),
+            "--camera",
+            str(sequence / "camera.json"),
+            "--init",
+            str(sequence / "init.json"),
+            "--out",
+            str(out),
+            "--config",
+            str(cfg),
+            "--seed",
+            "5",
+            "--no-progress",
+            env={**os.environ, **env},
+        )
+        assert r.returncode == 0, r.stderr
+        states[name] = [f["state"] for f in read_result(out)["frames"]]
+    assert len(states["default"]) == 8
+    for name in kernels:
+        assert states[name] == states["default"], name
 
 
 def test_condensation_baseline_runs(sequence, tmp_path, feasible):
