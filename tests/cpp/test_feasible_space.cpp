@@ -2,6 +2,7 @@
 // save/load round trips, and argument checks.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <random>
@@ -109,6 +110,61 @@ TEST(FeasibleSpace, BatchEqualsSingleForAnyThreadCount) {
       }
     }
   }
+}
+
+// The k nearest by float32 distances summed in column order, ties to the lower
+// index, as a sorted index list: a plain sort of (distance, index) pairs.
+std::vector<int> brute_set(const RowMatrixXd& s, const double* q, int k) {
+  std::vector<std::pair<float, int>> d;
+  for (Eigen::Index i = 0; i < s.rows(); ++i) {
+    float acc = 0.0f;
+    for (Eigen::Index j = 0; j < s.cols(); ++j) {
+      const float e = float(s(i, j)) - float(q[j]);
+      acc += e * e;
+    }
+    d.emplace_back(acc, int(i));
+  }
+  std::sort(d.begin(), d.end());
+  std::vector<int> out;
+  for (int j = 0; j < k; ++j) out.push_back(d[size_t(j)].second);
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+void expect_nearest_sets(const RowMatrixXd& s, const RowMatrixXd& q, int k) {
+  FeasibleSpace fs(s);
+  for (int threads : {1, 2, 3}) {
+    RowMatrixXi idx(q.rows(), k);
+    fs.nearest_set_batch(q, k, idx, threads);
+    for (Eigen::Index i = 0; i < q.rows(); ++i) {
+      const auto want = brute_set(s, q.row(i).data(), k);
+      for (int j = 0; j < k; ++j)
+        ASSERT_EQ(idx(i, j), want[size_t(j)]) << "query " << i << " slot " << j << " k " << k;
+    }
+  }
+}
+
+TEST(FeasibleSpace, NearestSetIsTheFloatBruteForceSet) {
+  // 7 queries: groups of four and a remainder; small and large k.
+  const RowMatrixXd s = random_samples(3000, 20, 11);
+  const RowMatrixXd q = random_samples(7, 20, 12);
+  for (int k : {1, 2, 150, 2999, 3000}) expect_nearest_sets(s, q, k);
+  // Below the size where the threshold is estimated from a subsample.
+  expect_nearest_sets(random_samples(500, 20, 13), q, 40);
+}
+
+TEST(FeasibleSpace, NearestSetTiesAndAnUnrepresentativeSubsample) {
+  // Every 16th sample near the query, the rest far: the subsample's threshold
+  // keeps too few, and the full selection must take over.
+  RowMatrixXd s = random_samples(3200, 20, 14);
+  for (Eigen::Index i = 0; i < s.rows(); ++i)
+    if (i % 16 != 0) s.row(i).array() += 5.0;
+  const RowMatrixXd q = RowMatrixXd::Zero(2, 20);
+  expect_nearest_sets(s, q, 1000);
+  // Exact ties at the k-th distance: copies of one sample.
+  for (Eigen::Index i = 1000; i < 2000; ++i) s.row(i) = s.row(16);
+  expect_nearest_sets(s, q, 500);
+  expect_nearest_sets(s, q, 1100);
 }
 
 TEST(FeasibleSpace, SaveLoadRoundTripKeepsAnswers) {
