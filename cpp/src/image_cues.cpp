@@ -43,6 +43,34 @@ cv::Mat to_01(const cv::Mat& mask) {
   return out;
 }
 
+// The skin model's arithmetic is written out in double rather than left to
+// OpenCV's CV_32F kernels (cv::log, cv::GaussianBlur, matrix expressions):
+// those differ in the last bits with the SIMD level OpenCV picks for the CPU
+// (OPENCV_CPU_DISABLE=AVX2 changed the table), and the table, hence the masks
+// and the track, should be the same on every machine. 1,024 bins cost nothing
+// either way.
+
+// m / sum(m), summed in row order (m CV_32F, all zero stays zero).
+cv::Mat scaled_to_sum_1(const cv::Mat& m) {
+  double total = 0;
+  for (int r = 0; r < m.rows; ++r)
+    for (int c = 0; c < m.cols; ++c) total += m.at<float>(r, c);
+  cv::Mat out(m.size(), CV_32F);
+  for (int r = 0; r < m.rows; ++r)
+    for (int c = 0; c < m.cols; ++c)
+      out.at<float>(r, c) = total > 0 ? float(m.at<float>(r, c) / total) : 0.0f;
+  return out;
+}
+
+// w a + (1 - w) b, element by element (CV_32F).
+cv::Mat mixed(double w, const cv::Mat& a, const cv::Mat& b) {
+  cv::Mat out(a.size(), CV_32F);
+  for (int r = 0; r < a.rows; ++r)
+    for (int c = 0; c < a.cols; ++c)
+      out.at<float>(r, c) = float(w * a.at<float>(r, c) + (1.0 - w) * b.at<float>(r, c));
+  return out;
+}
+
 // Default skin prior: uniform over the bins whose centre lies in the classic
 // CrCb box, with a small floor elsewhere so the log stays finite.
 cv::Mat box_prior(int bins) {
@@ -55,21 +83,48 @@ cv::Mat box_prior(int bins) {
       const bool in_box = cr >= 133 && cr <= 173 && cb >= 77 && cb <= 127;
       prior.at<float>(r, c) = float(in_box ? 1.0 : kFloor);
     }
-  return prior / cv::sum(prior)[0];
+  return scaled_to_sum_1(prior);
 }
 
 cv::Mat uniform_prior(int bins) {
   return cv::Mat(bins, bins, CV_32F, cv::Scalar(1.0 / (double(bins) * bins)));
 }
 
+// Both priors are positive, so both logs are finite.
 cv::Mat llr_from(const cv::Mat& p_skin, const cv::Mat& p_bg) {
-  cv::Mat ls, lb, llr;
-  cv::log(p_skin, ls);
-  cv::log(p_bg, lb);
-  llr = ls - lb;
-  cv::min(llr, 30.0, llr);
-  cv::max(llr, -30.0, llr);
+  cv::Mat llr(p_skin.size(), CV_32F);
+  for (int r = 0; r < llr.rows; ++r)
+    for (int c = 0; c < llr.cols; ++c) {
+      const double v =
+          std::log(double(p_skin.at<float>(r, c))) - std::log(double(p_bg.at<float>(r, c)));
+      llr.at<float>(r, c) = float(std::clamp(v, -30.0, 30.0));
+    }
   return llr;
+}
+
+// Separable Gaussian over the bins, border replicated: what
+// cv::GaussianBlur(hist, Size(0, 0), sigma, sigma, BORDER_REPLICATE) computes
+// for CV_32F (the same kernel width rule and kernel), accumulated in double.
+cv::Mat blur_bins(const cv::Mat& hist, double sigma) {
+  const int ksize = cvRound(sigma * 4 * 2 + 1) | 1;
+  const cv::Mat kernel = cv::getGaussianKernel(ksize, sigma, CV_64F);
+  const int half = ksize / 2, rows = hist.rows, cols = hist.cols;
+  cv::Mat tmp(rows, cols, CV_64F), out(rows, cols, CV_32F);
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < cols; ++c) {
+      double acc = 0;
+      for (int i = 0; i < ksize; ++i)
+        acc += kernel.at<double>(i) * hist.at<float>(r, std::clamp(c + i - half, 0, cols - 1));
+      tmp.at<double>(r, c) = acc;
+    }
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < cols; ++c) {
+      double acc = 0;
+      for (int i = 0; i < ksize; ++i)
+        acc += kernel.at<double>(i) * tmp.at<double>(std::clamp(r + i - half, 0, rows - 1), c);
+      out.at<float>(r, c) = float(acc);
+    }
+  return out;
 }
 
 // Chroma histogram of the masked pixels of a YCrCb image, normalised to sum 1
@@ -81,11 +136,8 @@ cv::Mat chroma_hist(const cv::Mat& ycrcb, const cv::Mat& select, int bins, doubl
   const float* ranges[] = {range, range};
   cv::Mat hist;
   cv::calcHist(&ycrcb, 1, channels, select, hist, 2, sizes, ranges);
-  if (smoothing > 0)
-    cv::GaussianBlur(hist, hist, cv::Size(0, 0), smoothing, smoothing, cv::BORDER_REPLICATE);
-  const double total = cv::sum(hist)[0];
-  if (total > 0) hist /= total;
-  return hist;
+  if (smoothing > 0) hist = blur_bins(hist, smoothing);
+  return scaled_to_sum_1(hist);
 }
 
 cv::Mat make_padded(const cv::Mat& src, int pad, int type) {
@@ -203,8 +255,8 @@ void SkinModel::learn(const cv::Mat& bgr, const cv::Mat& mask, const cv::Mat& va
   // An empty class keeps its prior alone (its histogram is all zero).
   const double ws = cv::countNonZero(skin) > 0 ? 1.0 - prior_weight : 0.0;
   const double wb = cv::countNonZero(bg) > 0 ? 1.0 - prior_weight : 0.0;
-  const cv::Mat p_skin = ws * h_skin + (1.0 - ws) * box_prior(n);
-  const cv::Mat p_bg = wb * h_bg + (1.0 - wb) * uniform_prior(n);
+  const cv::Mat p_skin = mixed(ws, h_skin, box_prior(n));
+  const cv::Mat p_bg = mixed(wb, h_bg, uniform_prior(n));
   llr_ = llr_from(p_skin, p_bg);
 }
 

@@ -1,6 +1,9 @@
 """Image cues: edges, orientation, skin model, background subtraction, bad input."""
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import cv2
@@ -103,6 +106,62 @@ def test_learned_skin_model_adopts_the_labels_and_round_trips(tmp_path):
     loaded = load_skin_model(tmp_path / "skin.npz")
     np.testing.assert_array_equal(loaded.table, model.table)
     np.testing.assert_array_equal(loaded.classify(bgr, cfg), mask)
+
+
+def skin_scene():
+    rng = np.random.default_rng(3)
+    bgr = cv2.GaussianBlur(rng.integers(0, 256, (90, 120, 3), dtype=np.uint8), (0, 0), 2)
+    mask = np.zeros((90, 120), np.uint8)
+    cv2.circle(mask, (60, 45), 25, 1, -1)
+    bgr[mask > 0] = np.clip(bgr[mask > 0] * 0.3 + bgr_of_ycrcb(130, 150, 110) * 0.7, 0, 255)
+    return bgr, mask
+
+
+def test_learned_skin_table_matches_a_numpy_rederivation():
+    """The table of learn(): chroma histograms (numpy), smoothed by OpenCV-python's
+    float64 Gaussian blur, normalised and mixed with the priors, then log(p_skin) -
+    log(p_bg) clipped to +-30."""
+    bgr, mask = skin_scene()
+    model = _core.SkinModel()
+    model.learn(bgr, mask, smoothing_bins=1.5, prior_weight=0.05)
+    crcb = cv2.cvtColor(bgr, cv2.COLOR_BGR2YCrCb)[..., 1:] // 8
+
+    def hist(select):
+        h = np.zeros((32, 32))
+        np.add.at(h, (crcb[..., 0][select], crcb[..., 1][select]), 1.0)
+        h = cv2.GaussianBlur(h, (0, 0), 1.5, 1.5, borderType=cv2.BORDER_REPLICATE)
+        return h / h.sum()
+
+    centres = (np.arange(32) + 0.5) * 8
+    in_box = ((centres >= 133) & (centres <= 173))[:, None] & ((centres >= 77) & (centres <= 127))
+    box = np.where(in_box, 1.0, 1e-3)
+    p_skin = 0.95 * hist(mask > 0) + 0.05 * box / box.sum()
+    p_bg = 0.95 * hist(mask == 0) + 0.05 / 1024
+    want = np.clip(np.log(p_skin) - np.log(p_bg), -30, 30)
+    np.testing.assert_allclose(model.table, want, rtol=1e-5, atol=1e-5)
+
+
+def test_skin_tables_do_not_depend_on_opencvs_cpu_kernels():
+    """The default and a learned table are bit for bit the same with OpenCV's
+    AVX/SSE4 kernels turned off (its CV_32F log and blur differed in the last bits)."""
+    script = (
+        "import sys, numpy as np; sys.path.insert(0, sys.argv[1]); "
+        "from test_image_cues import skin_scene; from handtrack import _core; "
+        "bgr, mask = skin_scene(); m = _core.SkinModel(); d = m.table; m.learn(bgr, mask); "
+        "sys.stdout.write(np.concatenate([d, m.table]).tobytes().hex())"
+    )
+    here = str(Path(__file__).parent)
+    tables = []
+    for env in ({}, {"OPENCV_CPU_DISABLE": "AVX,AVX2,FMA3,FP16,SSE4.1,SSE4.2,POPCNT,SSSE3"}):
+        r = subprocess.run(
+            [sys.executable, "-c", script, here],
+            capture_output=True,
+            text=True,
+            env={**os.environ, **env},
+        )
+        assert r.returncode == 0, r.stderr
+        tables.append(r.stdout)
+    assert tables[0] == tables[1]
 
 
 def freihand_labels(image, keypoints):
