@@ -37,6 +37,18 @@ class FitResult:
         return float(self.residual_mm.mean())
 
 
+# A fit ends on a binary grid of 2^-24 (6e-8 mm or rad). Its last bits come from
+# LAPACK and BLAS (inside least_squares, and numpy's small products), which depend
+# on the kernels OpenBLAS picks for the CPU (OPENBLAS_CORETYPE moved the fitted
+# state by up to 7e-13), and a track, a chaotic process, would amplify them. The
+# grid absorbs them, unless a value happens to lie within ~1e-12 of a grid line.
+_GRID = 2.0**24
+
+
+def _snap(a) -> np.ndarray:
+    return np.round(np.asarray(a, dtype=float) * _GRID) / _GRID
+
+
 def _check_keypoints(keypoints_3d_mm) -> np.ndarray:
     kp = np.asarray(keypoints_3d_mm, dtype=float)
     if kp.shape != (21, 3):
@@ -105,11 +117,9 @@ def shape_from_keypoints(kp: np.ndarray, R: np.ndarray | None = None) -> HandSha
     kp = _check_keypoints(kp)
     if R is None:
         R = hand_frame(kp)
-    base = np.array([R.T @ (kp[b] - kp[0]) for b in _BASE])
-    length = np.array(
-        [[np.linalg.norm(kp[b + j + 1] - kp[b + j]) for j in range(3)] for b in _BASE]
-    )
-    hand_length = np.linalg.norm(base[2]) + length[2].sum()
+    base = _snap([R.T @ (kp[b] - kp[0]) for b in _BASE])
+    length = _snap([[np.linalg.norm(kp[b + j + 1] - kp[b + j]) for j in range(3)] for b in _BASE])
+    hand_length = np.sqrt(np.sum(base[2] ** 2)) + length[2].sum()
     shape = HandShape(float(np.clip(hand_length, 80, 400)))  # radii and palm scaled
     shape.base_mm = base
     shape.length_mm = length
@@ -157,6 +167,7 @@ def fit_to_keypoints(
 
             sol = least_squares(r_free, x[free], bounds=(lo[free], hi[free]), x_scale="jac")
             x[free] = sol.x
+    x = np.clip(_snap(x), DOF_LOWER, DOF_UPPER)
     err = np.linalg.norm(model.keypoints(x) - kp, axis=1)
     return FitResult(state=x, shape=shape, model=model, residual_mm=err)
 
@@ -171,6 +182,10 @@ def fit_to_keypoints_2d(
     and the in-plane rotation are resolved by trying several starts and keeping the
     one with the smallest reprojection error (bounded least squares over all 26
     DOFs). ``residual_mm`` of the result holds the reprojection error in *pixels*.
+
+    Unlike the 3-D fit, the result is not the same to the bit on every CPU: these
+    searches stop after a budget, and LAPACK's last bits (which depend on OpenBLAS's
+    kernels) steer them, by ~1e-6 with ``OPENBLAS_CORETYPE=Prescott``.
     """
     kp = np.asarray(keypoints_2d_px, dtype=float)
     if kp.shape != (21, 2):

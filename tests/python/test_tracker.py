@@ -558,16 +558,17 @@ def test_same_seed_gives_the_same_track(sequence, tmp_path, feasible):
 
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 kernels")
 def test_the_track_does_not_depend_on_the_cpu_kernels(sequence, tmp_path):
-    """The same seed gives the same track whichever SIMD kernels numpy and OpenBLAS
-    pick for the CPU: here the default, numpy held to its x86-64-v2 baseline, and
-    OpenBLAS's generic SSE3 kernels (numpy's argpartition order and LAPACK's QR
-    used to change it)."""
+    """The same seed gives the same track whichever SIMD kernels numpy, OpenBLAS and
+    OpenCV pick for the CPU: here the default, numpy held to its x86-64-v2 baseline,
+    OpenBLAS's generic SSE3 kernels and OpenCV's SSE3 ones (numpy's argpartition
+    order and LAPACK's QR used to change it)."""
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps(FAST))
     kernels = {
         "default": {},
         "numpy x86-64-v2": {"NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4"},
         "OpenBLAS Prescott": {"OPENBLAS_CORETYPE": "Prescott"},
+        "OpenCV SSE3": {"OPENCV_CPU_DISABLE": "AVX,AVX2,FMA3,FP16,SSE4.1,SSE4.2,POPCNT,SSSE3"},
     }
     states = {}
     for name, env in kernels.items():
@@ -593,6 +594,27 @@ def test_the_track_does_not_depend_on_the_cpu_kernels(sequence, tmp_path):
     assert len(states["default"]) == 8
     for name in kernels:
         assert states[name] == states["default"], name
+
+
+@pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 kernels")
+def test_the_frame_0_fit_does_not_depend_on_the_blas_kernels(sequence):
+    """The 3-D fit (state and shape) ends on the same bits with OpenBLAS's generic
+    kernels (least_squares' LAPACK calls moved it by ~1e-13 before it was snapped to
+    a grid). Not the 2-D fit: see fit_to_keypoints_2d."""
+    script = (
+        "import sys, json, numpy as np; "
+        "from handtrack.calibration import fit_to_keypoints; "
+        "f = fit_to_keypoints(json.load(open(sys.argv[1]))['keypoints_3d_mm']); "
+        "parts = [f.state, f.shape.base_mm, f.shape.length_mm]; "
+        "sys.stdout.write(np.concatenate([np.ravel(p) for p in parts]).tobytes().hex())"
+    )
+    args = [sys.executable, "-c", script, str(sequence / "init.json")]
+    fits = []
+    for env in ({}, {"OPENBLAS_CORETYPE": "Prescott"}):
+        r = subprocess.run(args, capture_output=True, text=True, env={**os.environ, **env})
+        assert r.returncode == 0, r.stderr
+        fits.append(r.stdout)
+    assert fits[0] == fits[1]
 
 
 def test_condensation_baseline_runs(sequence, tmp_path, feasible):
