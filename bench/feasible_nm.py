@@ -2,9 +2,10 @@
 choice, on the real glove set (deduplicated, in limits) and on a 200,000-sample
 synthetic set, near the samples and (glove set) where NM^d asks: reflections,
 expansions and contractions of simplices of glove samples; Nelder-Mead overhead
-per iteration in 20-D; synthetic coverage.
+per iteration in 20-D; synthetic coverage; the finger simplices' neighbourhoods
+(FeasibleSpace.nearest_set).
 
-    python bench/feasible_nm.py [--data ../shared/data] [--queries 20000]
+    python bench/feasible_nm.py [--data ../shared/data] [--queries 20000] [--nearest-set-only]
 
 The last line printed is one JSON object of named figures.
 """
@@ -80,6 +81,41 @@ def bench_index(name, samples, q, figures):
         )
 
 
+def bench_nearest_set(samples, rng, figures, rounds=40):
+    """The finger simplices' neighbourhoods: the k nearest samples of 25 particles'
+    theta (tracker-like queries), by FeasibleSpace.nearest_set against what the
+    tracker did before session 21: one float32 BLAS product + numpy argpartition
+    (its order depends on the CPU's kernels). Median of interleaved rounds."""
+    fs = handtrack.FeasibleSpace(samples)
+    q = queries_near(samples, 25, rng)
+    s32 = samples.astype(np.float32)
+    sq = np.einsum("ij,ij->i", s32, s32)
+    for k in (3000, 20000):
+
+        def reference(k=k):
+            d = sq[None, :] - 2.0 * (q.astype(np.float32) @ s32.T)
+            return np.argpartition(d, k - 1, axis=1)[:, :k]
+
+        runs = {
+            "numpy": reference,
+            "1core": lambda k=k: fs.nearest_set(q, k, num_threads=1),
+            "2threads": lambda k=k: fs.nearest_set(q, k, num_threads=2),
+        }
+        times = {name: [] for name in runs}
+        for _ in range(rounds):
+            for name, fn in runs.items():
+                times[name].append(best_time(fn, repeat=1))
+        ms = {name: float(np.median(t)) * 1e3 for name, t in times.items()}
+        same = np.array_equal(np.sort(reference(), axis=1), fs.nearest_set(q, k))
+        for name, v in ms.items():
+            figures[f"nearest_set_ms_25x{k}_{name}"] = v
+        print(
+            f"nearest_set, 25 queries, k={k}: numpy product+argpartition {ms['numpy']:.2f} ms, "
+            f"ours 1 core {ms['1core']:.2f} ms, 2 threads {ms['2threads']:.2f} ms "
+            f"({ms['numpy'] / ms['2threads']:.2f}x); same sets: {same}"
+        )
+
+
 def bench_nm(figures):
     """Per-iteration cost in 20-D on the sphere: 2000 searches of 300 iterations
     from random starts (the tracker's regime: mostly reflections, ~1.4 evaluations
@@ -105,11 +141,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=REPO / ".." / "shared" / "data")
     ap.add_argument("--queries", type=int, default=20_000)
+    ap.add_argument(
+        "--nearest-set-only", action="store_true", help="only the neighbourhood benchmark"
+    )
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     figures: dict[str, float] = {}
 
     real, reports = glove.load_feasible_samples(args.data)
+    if args.nearest_set_only:
+        bench_nearest_set(real, rng, figures)
+        print(json.dumps({k: round(v, 4) for k, v in figures.items()}))
+        return
     for rep in reports:
         print(rep)
     figures["glove_rows_read"] = sum(r.rows_read for r in reports if r.source != "all")
@@ -137,6 +180,7 @@ def main():
     figures["uniform_coverage_median_rad"] = cov_uni["median_rad"]
     figures["real_nn_median_rad"] = float(np.median(nn_real))
 
+    bench_nearest_set(real, rng, figures)
     bench_nm(figures)
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in figures.items()}))
 

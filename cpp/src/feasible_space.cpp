@@ -9,6 +9,7 @@
 #include <cstring>
 #include <flann/flann.hpp>
 #include <limits>
+#include <numeric>
 #include <stdexcept>
 #include <vector>
 
@@ -55,37 +56,59 @@ void require_finite_row(const double* x, int n, const char* name) {
                     std::to_string(j));
 }
 
-// The k-th smallest (k >= 1) of d[0, n), all finite, exactly. std::nth_element
-// alone costs ~10 cycles an element here (its partition branches are coin
-// flips); so first a threshold from every 16th element a little above the
-// k-th's expected rank, then one branch-free pass keeps what lies at or below
-// it, and nth_element runs on those few. If they are fewer than k (a rare bad
-// sample), the whole array.
-float kth_smallest(const float* d, std::ptrdiff_t n, std::ptrdiff_t k,
-                   std::vector<float>& scratch) {
-  constexpr std::ptrdiff_t kStride = 16;
-  scratch.resize(size_t(n));
-  const std::ptrdiff_t m = n / kStride;
-  if (m >= 64) {
-    for (std::ptrdiff_t i = 0; i < m; ++i) scratch[size_t(i)] = d[i * kStride];
-    const std::ptrdiff_t r = k / kStride;
-    const std::ptrdiff_t rank = std::min(m - 1, r + 3 * std::ptrdiff_t(std::sqrt(double(r))) + 8);
-    std::nth_element(scratch.begin(), scratch.begin() + rank, scratch.begin() + m);
-    const float bound = scratch[size_t(rank)];
+// The k smallest of d[0, n) (all finite, 1 <= k <= n) as indices in
+// increasing order; of values equal to the k-th smallest, the lowest indices.
+// std::nth_element over all n costs ~10 cycles an element (its partition
+// branches are coin flips), so: a bound from every 16th element, a little
+// above the k-th's expected rank; one branch-free pass keeps the elements at or
+// below it, in index order; the exact k-th among those few; then the pick. If
+// the bound keeps fewer than k (a rare unrepresentative subsample), all n are
+// candidates.
+struct SmallestK {
+  std::vector<float> value, sorted;
+  std::vector<int> index;
+
+  void operator()(const float* d, std::ptrdiff_t n, int k, int* out) {
+    constexpr std::ptrdiff_t kStride = 16;
+    value.resize(size_t(n) + 1);
+    index.resize(size_t(n) + 1);
     std::ptrdiff_t c = 0;
-    for (std::ptrdiff_t i = 0; i < n; ++i) {
-      scratch[size_t(c)] = d[i];
-      c += d[i] <= bound;
+    const std::ptrdiff_t m = n / kStride;
+    if (m >= 64) {
+      sorted.resize(size_t(m));
+      for (std::ptrdiff_t i = 0; i < m; ++i) sorted[size_t(i)] = d[i * kStride];
+      const std::ptrdiff_t r = k / kStride;
+      const std::ptrdiff_t rank = std::min(m - 1, r + 3 * std::ptrdiff_t(std::sqrt(double(r))) + 8);
+      std::nth_element(sorted.begin(), sorted.begin() + rank, sorted.end());
+      const float bound = sorted[size_t(rank)];
+      for (std::ptrdiff_t i = 0; i < n; ++i) {
+        value[size_t(c)] = d[i];
+        index[size_t(c)] = int(i);
+        c += d[i] <= bound;
+      }
     }
-    if (c >= k) {
-      std::nth_element(scratch.begin(), scratch.begin() + (k - 1), scratch.begin() + c);
-      return scratch[size_t(k - 1)];
+    if (c < k) {
+      std::copy(d, d + n, value.begin());
+      std::iota(index.begin(), index.begin() + n, 0);
+      c = n;
+    }
+    sorted.assign(value.begin(), value.begin() + c);
+    std::nth_element(sorted.begin(), sorted.begin() + (k - 1), sorted.end());
+    const float kth = sorted[size_t(k - 1)];
+    int ties = k;  // of the candidates exactly as far as the k-th, as many as fit
+    for (std::ptrdiff_t j = 0; j < c; ++j) ties -= value[size_t(j)] < kth;
+    int taken = 0;
+    for (std::ptrdiff_t j = 0; j < c && taken < k; ++j) {
+      const float v = value[size_t(j)];
+      if (v < kth) {
+        out[taken++] = index[size_t(j)];
+      } else if (v == kth && ties > 0) {
+        out[taken++] = index[size_t(j)];
+        --ties;
+      }
     }
   }
-  std::copy(d, d + n, scratch.begin());
-  std::nth_element(scratch.begin(), scratch.begin() + (k - 1), scratch.end());
-  return scratch[size_t(k - 1)];
-}
+};
 
 }  // namespace
 
@@ -261,8 +284,9 @@ void FeasibleSpace::nearest_set_batch(const ConstRowMatrixRef& queries, int k,
   const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
 #pragma omp parallel num_threads(threads) if (m > 1)
   {
-    std::vector<float> d(size_t(kGroup) * size_t(n)), scratch;
-    std::vector<int> picked;
+    std::vector<float> d(size_t(kGroup) * size_t(n));
+    std::vector<int> picked(static_cast<size_t>(k));
+    SmallestK smallest;
 #pragma omp for schedule(dynamic, 1)
     for (std::ptrdiff_t g = 0; g < m; g += kGroup) {
       const int group = int(std::min<std::ptrdiff_t>(kGroup, m - g));
@@ -300,23 +324,7 @@ void FeasibleSpace::nearest_set_batch(const ConstRowMatrixRef& queries, int k,
         }
       }
       for (int r = 0; r < group; ++r) {
-        // The k-th smallest distance, then one pass in index order: every
-        // sample nearer than it, and of those exactly as far the lowest indices.
-        const float* dr = d.data() + size_t(r) * size_t(n);
-        const float kth = kth_smallest(dr, n, k, scratch);
-        // Of the samples exactly as far as the k-th, as many as fit.
-        int ties = k;
-        for (std::ptrdiff_t i = 0; i < n; ++i) ties -= dr[i] < kth;
-        // Branch-free (a sample is taken with odds k / n): every index is
-        // written, the count moves on when it is taken; slot k is a spare.
-        picked.resize(size_t(k) + 1);
-        int out = 0;
-        for (std::ptrdiff_t i = 0; i < n; ++i) {
-          const bool tie = dr[i] == kth && ties > 0;
-          picked[size_t(out)] = int(i);
-          out += (dr[i] < kth) | tie;
-          ties -= tie;
-        }
+        smallest(d.data() + size_t(r) * size_t(n), n, k, picked.data());
         for (int j = 0; j < k; ++j) indices(g + r, j) = picked[size_t(j)];
       }
     }
