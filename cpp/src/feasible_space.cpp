@@ -273,9 +273,14 @@ void FeasibleSpace::nearest_set_batch(const ConstRowMatrixRef& queries, int k,
   double max_abs = 0;
   for (std::ptrdiff_t i = 0; i < m; ++i)
     for (int j = 0; j < dim; ++j) max_abs = std::max(max_abs, std::abs(row(i)[j]));
-  if (impl_->max_abs > limit || max_abs > limit)
-    throw_invalid("nearest_set: expected samples and queries within +-" + std::to_string(limit) +
-                  " (float32 distances), got " + std::to_string(std::max(impl_->max_abs, max_abs)));
+  if (impl_->max_abs > limit || max_abs > limit) {
+    char msg[160];
+    std::snprintf(msg, sizeof msg,
+                  "nearest_set: expected samples and queries within +-%.3g (float32 distances), "
+                  "got %.3g",
+                  limit, std::max(impl_->max_abs, max_abs));
+    throw_invalid(msg);
+  }
   const float* columns = impl_->columns.data();
   // Queries in groups, samples in blocks: a block of a column is read from
   // memory once per group, and the group's distances for it stay in L1.
