@@ -87,7 +87,9 @@ def generate(n: int, *, rng: np.random.Generator, noise_rad: float = 0.03) -> np
         raise ValueError(f"n: expected n >= 0, got {n}")
     mean, s = synergies()
     z = rng.standard_normal((n, LATENT_DIM))
-    theta = mean + z @ s.T
+    # Summed elementwise in a fixed order, not by a BLAS product, whose last bits
+    # depend on the kernel OpenBLAS picks for the CPU (and so would the track).
+    theta = mean + np.sum(z[:, None, :] * s[None, :, :], axis=2)
     for f in FINGERS:
         theta[:, _i(f"{f}_dip_flex")] = DIP_PIP_RATIO * theta[:, _i(f"{f}_pip_flex")]
     theta += noise_rad * rng.standard_normal(theta.shape)
