@@ -64,10 +64,11 @@ def _blas_controller() -> ThreadpoolController:
 
 def single_threaded_blas():
     """Context in which numpy's BLAS runs on one thread. A tracker step calls BLAS
-    only for small products (Psi neighbourhoods: (M, 20) x (20, |Psi|)), and
-    OpenBLAS's workers busy-wait after each call, competing with the OpenMP threads
-    of the next ``run_stage``: on 2 cores that cost over a quarter of a frame's wall
-    time (``configs/fast.json``: 0.197 -> 0.144 s/frame, BENCHMARKS.md "Speed").
+    only for small products (the "principal" finger simplices' SVDs; until session 21
+    the Psi neighbourhoods, (M, 20) x (20, |Psi|)), and OpenBLAS's workers busy-wait
+    after each call, competing with the OpenMP threads of the next ``run_stage``: on
+    2 cores that cost over a quarter of a frame's wall time (``configs/fast.json``:
+    0.197 -> 0.144 s/frame, BENCHMARKS.md "Speed").
     The limit is process-wide while it lasts: trackers stepping in several threads
     at once may restore each other's setting out of order."""
     return _blas_controller().limit(limits=1, user_api="blas")
@@ -102,12 +103,11 @@ def rotvecs_near(rotations: Rotation, reference: np.ndarray) -> np.ndarray:
 def random_rotations(rng: np.random.Generator, m: int, n: int) -> np.ndarray:
     """(m, n, n) uniformly (Haar) distributed orthogonal matrices: Gaussian matrices
     orthonormalised column by column, i.e. the Q of their QR decomposition with a
-    positive diagonal in R (Mezzadri 2007). Classical Gram-Schmidt, one pass (orthogonal to
-    ~1e-11 at n = 26: plenty for simplex directions), in numpy's elementwise
-    products and sums rather than
-    ``np.linalg.qr``: LAPACK's result depends on the BLAS kernel OpenBLAS picks for the
-    CPU (measured: ``OPENBLAS_CORETYPE=Sandybridge`` changed it), and so would the
-    track."""
+    positive diagonal in R (Mezzadri 2007). Classical Gram-Schmidt, one pass
+    (orthogonal to ~1e-11 at n = 26: plenty for simplex directions), in numpy's
+    elementwise products and sums rather than ``np.linalg.qr``: LAPACK's result
+    depends on the BLAS kernel OpenBLAS picks for the CPU (measured:
+    ``OPENBLAS_CORETYPE=Sandybridge`` changed it), and so would the track."""
     a = rng.standard_normal((m, n, n))
     q = np.empty_like(a)
     for j in range(n):
