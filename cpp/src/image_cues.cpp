@@ -238,8 +238,9 @@ void SkinModel::learn(const cv::Mat& bgr, const cv::Mat& mask, const cv::Mat& va
   require_bgr(bgr, "bgr");
   require_mask(mask, "mask", bgr);
   if (!valid.empty()) require_mask(valid, "valid", bgr);
-  require(std::isfinite(smoothing_bins) && smoothing_bins >= 0, "smoothing_bins", ">= 0",
-          std::to_string(smoothing_bins));
+  // Wider than any histogram is meaningless (and its kernel would not fit in memory).
+  require(std::isfinite(smoothing_bins) && smoothing_bins >= 0 && smoothing_bins <= 256,
+          "smoothing_bins", "in [0, 256]", std::to_string(smoothing_bins));
   require(prior_weight > 0 && prior_weight <= 1, "prior_weight", "in (0, 1]",
           std::to_string(prior_weight));
   cv::Mat ycrcb;

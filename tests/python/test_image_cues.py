@@ -297,6 +297,9 @@ def test_bad_input_raises_value_error_naming_the_argument():
         _core.SkinModel().learn(ok, np.zeros((20, 29), np.uint8))
     with pytest.raises(ValueError, match="valid"):
         _core.SkinModel().learn(ok, np.zeros((20, 30), np.uint8), valid=np.zeros((2, 2), np.uint8))
+    for smoothing in (-1.0, np.nan, 1e12):
+        with pytest.raises(ValueError, match="smoothing_bins"):
+            _core.SkinModel().learn(ok, np.zeros((20, 30), np.uint8), smoothing_bins=smoothing)
     with pytest.raises(ValueError, match="bins"):
         _core.SkinModel(bins=30)
     with pytest.raises(ValueError, match="table"):
