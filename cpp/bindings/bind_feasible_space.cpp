@@ -30,16 +30,23 @@ FeasibleIndexParams make_params(const std::string& index, int trees, int checks,
   return p;
 }
 
-// (M, k) int64 indices and Euclidean distances, or (M,) / scalar shapes when
-// the query was a single row or k is dropped.
-py::tuple query(const FeasibleSpace& fs, const py::handle& theta, int k, int num_threads) {
-  const bool single = py::array::ensure(theta) && py::array::ensure(theta).ndim() == 1;
+// theta as (M, dim) rows, checked (finite, bounded), with k in [1, size].
+py::array_t<double, py::array::c_style> query_rows(const FeasibleSpace& fs, const py::handle& theta,
+                                                   int k) {
   auto q = as_rows(theta, fs.dim(), "theta");
   require_finite(q, "theta");
   require_bounded(q, "theta", kMaxCoordinate);
   if (k < 1 || k > fs.size())
     throw py::value_error("k: expected 1 <= k <= " + std::to_string(fs.size()) + ", got " +
                           std::to_string(k));
+  return q;
+}
+
+// (M, k) int64 indices and Euclidean distances, or (M,) / scalar shapes when
+// the query was a single row or k is dropped.
+py::tuple query(const FeasibleSpace& fs, const py::handle& theta, int k, int num_threads) {
+  const bool single = py::array::ensure(theta) && py::array::ensure(theta).ndim() == 1;
+  const auto q = query_rows(fs, theta, k);
   const py::ssize_t m = q.shape(0);
   RowMatrixXi idx(m, k);
   RowMatrixXd d2(m, k);
@@ -141,12 +148,7 @@ Immutable; queries are thread-safe and release the GIL.)doc")
           "nearest_set",
           [](const FeasibleSpace& fs, const py::handle& theta, int k, int num_threads) {
             const bool single = py::array::ensure(theta) && py::array::ensure(theta).ndim() == 1;
-            auto q = as_rows(theta, fs.dim(), "theta");
-            require_finite(q, "theta");
-            require_bounded(q, "theta", kMaxCoordinate);
-            if (k < 1 || k > fs.size())
-              throw py::value_error("k: expected 1 <= k <= " + std::to_string(fs.size()) +
-                                    ", got " + std::to_string(k));
+            const auto q = query_rows(fs, theta, k);
             RowMatrixXi idx(q.shape(0), k);
             {
               py::gil_scoped_release release;

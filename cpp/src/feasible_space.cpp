@@ -56,6 +56,19 @@ void require_finite_row(const double* x, int n, const char* name) {
                     std::to_string(j));
 }
 
+// The argument checks shared by the batched queries: (M, dim) finite queries,
+// 1 <= k <= size, and an (M, k) result.
+void check_batch(const ConstRowMatrixRef& queries, int k, const Eigen::Ref<RowMatrixXi>& indices,
+                 int dim, std::ptrdiff_t size) {
+  require(queries.cols() == dim, "queries", "(M, " + std::to_string(dim) + ")",
+          "(" + std::to_string(queries.rows()) + ", " + std::to_string(queries.cols()) + ")");
+  require(k >= 1 && k <= size, "k", "1 <= k <= " + std::to_string(size), std::to_string(k));
+  require(indices.rows() == queries.rows() && indices.cols() == k, "indices",
+          "(M, k) matching queries", "a different shape");
+  for (Eigen::Index i = 0; i < queries.rows(); ++i)
+    require_finite_row(queries.data() + i * queries.outerStride(), dim, "queries");
+}
+
 // The k smallest of d[0, n) (all finite, 1 <= k <= n) as indices in
 // increasing order; of values equal to the k-th smallest, the lowest indices.
 // std::nth_element over all n costs ~10 cycles an element (its partition
@@ -227,18 +240,12 @@ void FeasibleSpace::knn(const double* theta, int k, std::ptrdiff_t* indices, dou
 void FeasibleSpace::knn_batch(const ConstRowMatrixRef& queries, int k,
                               Eigen::Ref<RowMatrixXi> indices, Eigen::Ref<RowMatrixXd> dist2,
                               int num_threads) const {
-  require(queries.cols() == impl_->dim, "queries", "(M, " + std::to_string(impl_->dim) + ")",
-          "(" + std::to_string(queries.rows()) + ", " + std::to_string(queries.cols()) + ")");
-  require(k >= 1 && k <= impl_->size, "k", "1 <= k <= " + std::to_string(impl_->size),
-          std::to_string(k));
-  require(indices.rows() == queries.rows() && indices.cols() == k, "indices",
-          "(M, k) matching queries", "a different shape");
+  check_batch(queries, k, indices, impl_->dim, impl_->size);
   require(dist2.rows() == queries.rows() && dist2.cols() == k, "dist2", "(M, k) matching queries",
           "a different shape");
   const std::ptrdiff_t m = queries.rows();
   // Row i starts at queries.data() + i * outerStride() (inner stride is 1).
   const auto row = [&](std::ptrdiff_t i) { return queries.data() + i * queries.outerStride(); };
-  for (std::ptrdiff_t i = 0; i < m; ++i) require_finite_row(row(i), impl_->dim, "queries");
   const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
 #pragma omp parallel num_threads(threads)
   {
@@ -257,16 +264,10 @@ void FeasibleSpace::knn_batch(const ConstRowMatrixRef& queries, int k,
 
 void FeasibleSpace::nearest_set_batch(const ConstRowMatrixRef& queries, int k,
                                       Eigen::Ref<RowMatrixXi> indices, int num_threads) const {
-  require(queries.cols() == impl_->dim, "queries", "(M, " + std::to_string(impl_->dim) + ")",
-          "(" + std::to_string(queries.rows()) + ", " + std::to_string(queries.cols()) + ")");
-  require(k >= 1 && k <= impl_->size, "k", "1 <= k <= " + std::to_string(impl_->size),
-          std::to_string(k));
-  require(indices.rows() == queries.rows() && indices.cols() == k, "indices",
-          "(M, k) matching queries", "a different shape");
+  check_batch(queries, k, indices, impl_->dim, impl_->size);
   const std::ptrdiff_t m = queries.rows(), n = impl_->size;
   const int dim = impl_->dim;
   const auto row = [&](std::ptrdiff_t i) { return queries.data() + i * queries.outerStride(); };
-  for (std::ptrdiff_t i = 0; i < m; ++i) require_finite_row(row(i), dim, "queries");
   // Beyond this a float32 sum of dim squared differences could overflow (and
   // inf - inf would give NaN, which nth_element cannot order).
   const double limit = 1e18 / std::sqrt(double(dim));
