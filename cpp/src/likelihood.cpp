@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <string>
+#include <type_traits>
+#include <utility>
 
 #include "handtrack/error.hpp"
 
@@ -36,27 +38,54 @@ EdgeView edge_view(const Observation& obs) {
 
 constexpr int kMaxSteps = 2 * kMaxSearchPx + 1;
 
+// What the edge search of one call reads besides the sample: the maps, the
+// step weights C exp(-s² / 2σ_e²) and the gate.
+struct EdgeSearch {
+  EdgeView v;
+  const double* w;
+  int W;
+  bool gate;
+  double cos_tol, inset;
+};
+
+EdgeSearch edge_search(const Observation& obs, const LikelihoodModel& model) {
+  const LikelihoodConfig& c = model.config();
+  EdgeSearch e;
+  e.v = edge_view(obs);
+  e.w = model.step_weights();
+  e.W = c.search_px;
+  e.gate = c.orientation_gating;
+  e.cos_tol = model.cos_tolerance();
+  e.inset = c.edge_inset_px;
+  return e;
+}
+
 // Σ_m C exp(-(z_m - x_k)² / 2σ_e²) for one sample (Sec. 5 edge term), i.e.
 // p_k - 1. Three passes over the 2W + 1 steps, each cheap: pixel offsets
 // (vectorisable), a bit per step that hits an edge (no data-dependent
-// branch), then a weight for each hit (typically a few).
-inline double edge_weight_sum(const EdgeView& v, const EdgeSample& s, int W, const double* w,
-                              bool gate, double cos_tol, double inset) {
-  const double nx = s.nx, ny = s.ny, x = s.x_px - inset * nx, y = s.y_px - inset * ny;
+// branch), then a weight for each hit (typically a few). kW > 0 fixes W at
+// compile time, so that both step loops unroll with constant shifts (the
+// loops at run-time W cost about twice as many instructions); kW = 0 reads
+// e.W. Same arithmetic either way, so the same pixels and the same sum.
+template <int kW>
+double edge_weight_sum(const EdgeSearch& e, const EdgeSample& s) {
+  const EdgeView& v = e.v;
+  const double* w = e.w;
+  const int W = kW > 0 ? kW : e.W;
+  const double nx = s.nx, ny = s.ny, x = s.x_px - e.inset * nx, y = s.y_px - e.inset * ny;
   const int steps = 2 * W + 1;
-  int32_t offset[kMaxSteps];
+  // The weight of step k if the gate lets its edge pixel through, else 0
+  // (adding 0 leaves the sum exactly as skipping would).
+  auto weight = [&](int k, ptrdiff_t i) {
+    if (!e.gate) return w[k];
+    return std::abs(v.grad[2 * i] * nx + v.grad[2 * i + 1] * ny) < e.cos_tol ? 0.0 : w[k];
+  };
   // Fast path: both ends of the search line round into the padded map, so
   // every step in between does too (rounding is monotone along a line).
   const double lo = -v.pad - 0.5, hi_x = v.width + v.pad - 0.5, hi_y = v.height + v.pad - 0.5;
   const double xa = x - W * nx, xb = x + W * nx, ya = y - W * ny, yb = y + W * ny;
-  if (xa >= lo && xa < hi_x && xb >= lo && xb < hi_x && ya >= lo && ya < hi_y && yb >= lo &&
-      yb < hi_y) {
-    const double shift = v.pad + 0.5;  // padded coordinates; >= 0, so truncation = floor
-    for (int k = 0; k < steps; ++k) {
-      const double t = k - W;
-      offset[k] = int(y + t * ny + shift) * v.cols + int(x + t * nx + shift);
-    }
-  } else {
+  if (!(xa >= lo && xa < hi_x && xb >= lo && xb < hi_x && ya >= lo && ya < hi_y && yb >= lo &&
+        yb < hi_y)) {
     // Slow path (the line leaves the padded map, or non-finite input):
     // bounds-check every step; outside the image there are no edges.
     double sum = 0.0;
@@ -64,11 +93,15 @@ inline double edge_weight_sum(const EdgeView& v, const EdgeSample& s, int W, con
       const double px = x + (k - W) * nx, py = y + (k - W) * ny;
       if (!(px >= -0.5 && px < v.width - 0.5 && py >= -0.5 && py < v.height - 0.5)) continue;
       const ptrdiff_t i = ptrdiff_t(int(py + 0.5) + v.pad) * v.cols + int(px + 0.5) + v.pad;
-      if (!v.edge[i]) continue;
-      if (gate && std::abs(v.grad[2 * i] * nx + v.grad[2 * i + 1] * ny) < cos_tol) continue;
-      sum += w[k];
+      if (v.edge[i]) sum += weight(k, i);
     }
     return sum;
+  }
+  const double shift = v.pad + 0.5;  // padded coordinates; >= 0, so truncation = floor
+  int32_t offset[kMaxSteps];
+  for (int k = 0; k < steps; ++k) {
+    const double t = k - W;
+    offset[k] = int(y + t * ny + shift) * v.cols + int(x + t * nx + shift);
   }
   double sum = 0.0;
   for (int first = 0; first < steps; first += 64) {
@@ -78,14 +111,23 @@ inline double edge_weight_sum(const EdgeView& v, const EdgeSample& s, int W, con
     while (hits) {
       const int k = first + __builtin_ctzll(hits);
       hits &= hits - 1;
-      if (gate) {
-        const float* g = v.grad + 2 * ptrdiff_t(offset[k]);
-        if (std::abs(g[0] * nx + g[1] * ny) < cos_tol) continue;
-      }
-      sum += w[k];
+      sum += weight(k, offset[k]);
     }
   }
   return sum;
+}
+
+// Calls f(std::integral_constant<int, kW>{}) with kW = W for W in [1, 16]
+// (the default is 10), else kW = 0: the kernel compiled for the window,
+// inlined into the loop over the samples.
+template <int kW = 16, class F>
+auto with_window(int W, F&& f) {
+  if constexpr (kW == 0) {
+    return f(std::integral_constant<int, 0>{});
+  } else {
+    if (W == kW) return f(std::integral_constant<int, kW>{});
+    return with_window<kW - 1>(W, std::forward<F>(f));
+  }
 }
 
 struct EdgeTotal {
@@ -93,11 +135,9 @@ struct EdgeTotal {
   int visible = 0;
 };
 
-EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int count,
-                     const LikelihoodModel& model, EdgeSumMemo* memo = nullptr) {
-  const EdgeView v = edge_view(obs);
-  const LikelihoodConfig& c = model.config();
-  const bool gate = c.orientation_gating;
+template <int kW>
+EdgeTotal edge_total_w(const EdgeSearch& search, const EdgeSample* samples, int count,
+                       EdgeSumMemo* memo) {
   // Σ log p_k as the log of a running product: one log per ~dozens of
   // samples instead of one per sample.
   EdgeTotal total;
@@ -111,8 +151,7 @@ EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int coun
     if (i < num_known && !std::isnan(known[i])) {
       sum = known[i];
     } else {
-      sum = edge_weight_sum(v, samples[i], c.search_px, model.step_weights(), gate,
-                            model.cos_tolerance(), c.edge_inset_px);
+      sum = edge_weight_sum<kW>(search, samples[i]);
       if (i < num_known) known[i] = sum;
     }
     product *= 1.0 + sum;
@@ -123,6 +162,14 @@ EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int coun
   }
   total.log_sum += std::log(product);
   return total;
+}
+
+EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int count,
+                     const LikelihoodModel& model, EdgeSumMemo* memo = nullptr) {
+  const EdgeSearch search = edge_search(obs, model);
+  return with_window(search.W, [&](auto w) {
+    return edge_total_w<decltype(w)::value>(search, samples, count, memo);
+  });
 }
 
 void require_finite_positive(double v, const char* name) {
@@ -178,13 +225,13 @@ double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, in
 
 void edge_log_terms(const Observation& obs, const EdgeSample* samples, int count,
                     const LikelihoodModel& model, double* out) noexcept {
-  const EdgeView v = edge_view(obs);
-  const LikelihoodConfig& c = model.config();
-  for (int i = 0; i < count; ++i)
-    out[i] = samples[i].visible ? std::log1p(edge_weight_sum(
-                                      v, samples[i], c.search_px, model.step_weights(),
-                                      c.orientation_gating, model.cos_tolerance(), c.edge_inset_px))
-                                : 0.0;
+  const EdgeSearch search = edge_search(obs, model);
+  with_window(search.W, [&](auto w) {
+    for (int i = 0; i < count; ++i)
+      out[i] = samples[i].visible
+                   ? std::log1p(edge_weight_sum<decltype(w)::value>(search, samples[i]))
+                   : 0.0;
+  });
 }
 
 int64_t silhouette_area(const RowSpan* spans, int count) noexcept {

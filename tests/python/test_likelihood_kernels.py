@@ -222,6 +222,37 @@ def test_edge_term_equals_numpy_on_random_cases(gating, pad, inset):
     assert total == pytest.approx(ref.sum(), rel=1e-9)
 
 
+@pytest.mark.parametrize("gating", [False, True])
+@pytest.mark.parametrize("search_px", [0, 1, 2, 5, 9, 10, 11, 15, 16, 17, 31, 32, 33, 64])
+def test_edge_term_equals_numpy_at_every_window_size(search_px, gating):
+    """Windows up to 16 px run a kernel compiled for their size, larger ones a loop over
+    W (in 64-step blocks past W = 31); all must give the formula. The points reach
+    beyond the padded map, so every size also runs the bounds-checked path."""
+    rng = np.random.default_rng(7 + search_px)
+    h, w = 40, 53
+    edges = (rng.random((h, w)) < 0.15).astype(np.uint8)
+    theta = rng.uniform(-np.pi, np.pi, (h, w)).astype(np.float32)
+    obs = _core.Observation.from_maps(edges, np.zeros_like(edges), theta, pad_px=4)
+    cfg = _core.LikelihoodConfig(
+        sigma_e_px=max(1.0, search_px / 3),
+        search_px=search_px,
+        orientation_gating=gating,
+        orientation_tolerance_rad=0.4,
+        edge_inset_px=min(0.5, search_px),
+    )
+    k = 600
+    points = rng.uniform([-6, -6], [w + 6, h + 6], (k, 2))
+    normals = unit(rng.uniform(0, 2 * np.pi, k))
+    visible = rng.random(k) < 0.9
+    ref, margin = ref_log_pk(edges, theta, points, normals, visible, cfg)
+    assert margin > 1e-5
+    got = _core.edge_log_terms(obs, points, normals, visible, cfg)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+    assert np.count_nonzero(ref) > 10  # not vacuous
+    total = _core.edge_log_likelihood(obs, points, normals, visible, cfg)
+    assert total == pytest.approx(ref.sum(), rel=1e-9)
+
+
 def test_edge_inset_moves_the_expected_edge_inside_the_outline():
     edges = np.zeros((30, 40), np.uint8)
     edges[:, 20] = 1  # an edge line at x = 20
