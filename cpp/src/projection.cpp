@@ -718,7 +718,12 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       lo[r] = kInf;
       hi[r] = -kInf;
     }
-    // Each edge's crossings of the row centres give the row's extent.
+    // Each edge's crossings of the row centres give the row's extent. The
+    // outline is counter-clockwise in pixel coordinates (y down), so edges
+    // going down (dy > 0) bound the rows on the right and edges going up on
+    // the left: each crossing moves one end of its row, not both. (Taking
+    // min and max of both ends gave the same rows, except a sliver row where
+    // rounding puts the two crossings ~1e-13 px apart in the wrong order.)
     for (int e = 0; e < o.size; ++e) {
       const Eigen::Vector2d& a = o.px[e];
       const Eigen::Vector2d& b = o.px[e + 1 == o.size ? 0 : e + 1];
@@ -733,11 +738,10 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
         continue;
       }
       const double slope = (b.x() - a.x()) / dy;
-      for (int r = ea; r <= eb; ++r) {
-        const double x = a.x() + (r + row0 - a.y()) * slope;
-        lo[r] = std::min(lo[r], x);
-        hi[r] = std::max(hi[r], x);
-      }
+      if (dy > 0)
+        for (int r = ea; r <= eb; ++r) hi[r] = std::max(hi[r], a.x() + (r + row0 - a.y()) * slope);
+      else
+        for (int r = ea; r <= eb; ++r) lo[r] = std::min(lo[r], a.x() + (r + row0 - a.y()) * slope);
     }
     for (int r = r0; r <= r1; ++r) {
       if (!(lo[r] <= hi[r])) continue;
