@@ -8,6 +8,10 @@
 #include <numeric>
 #include <string>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "handtrack/error.hpp"
 
 namespace handtrack {
@@ -335,6 +339,54 @@ struct RayTarget {
   }
 };
 
+// The solids that may hide the edge samples of one outline, structure of
+// arrays: per sample, one mask says which of them to test (box with the 1 px
+// margin, and nearer somewhere), two at a time and without a branch per
+// comparison (those branches were the hottest lines of compute_edge_samples
+// under perf).
+struct CandidateSet {
+  static constexpr int kSlots = kNumSolids + 1;  // room for the pair's padding
+  alignas(16) std::array<double, kSlots> x_lo, x_hi, y_lo, y_hi, z_min;
+  std::array<int, kSlots> solid;
+  int size = 0;
+
+  void add(const Outline& q, int sj) {
+    x_lo[size] = q.x_min - 1;
+    x_hi[size] = q.x_max + 1;
+    y_lo[size] = q.y_min - 1;
+    y_hi[size] = q.y_max + 1;
+    z_min[size] = q.z_min_mm;
+    solid[size++] = sj;
+    // The slot after the last is read as the pair's second half: never inside.
+    x_lo[size] = y_lo[size] = std::numeric_limits<double>::infinity();
+    x_hi[size] = y_hi[size] = z_min[size] = -std::numeric_limits<double>::infinity();
+  }
+
+  // Bit c set: p is in candidate c's box (the comparisons of `!(x < lo) &&
+  // !(x > hi)`, so as the scalar test did) and the candidate is nearer than
+  // hide_depth somewhere, or c's bit is in `joint` (tested by outline instead).
+  uint32_t mask(double x, double y, double hide_depth, uint32_t joint) const {
+    uint32_t in_box = 0, nearer = 0;
+#if defined(__SSE2__)
+    const __m128d vx = _mm_set1_pd(x), vy = _mm_set1_pd(y), vz = _mm_set1_pd(hide_depth);
+    for (int c = 0; c < size; c += 2) {
+      const __m128d out = _mm_or_pd(_mm_or_pd(_mm_cmplt_pd(vx, _mm_load_pd(&x_lo[c])),
+                                              _mm_cmpgt_pd(vx, _mm_load_pd(&x_hi[c]))),
+                                    _mm_or_pd(_mm_cmplt_pd(vy, _mm_load_pd(&y_lo[c])),
+                                              _mm_cmpgt_pd(vy, _mm_load_pd(&y_hi[c]))));
+      in_box |= uint32_t(~_mm_movemask_pd(out) & 3) << c;
+      nearer |= uint32_t(_mm_movemask_pd(_mm_cmplt_pd(_mm_load_pd(&z_min[c]), vz))) << c;
+    }
+#else
+    for (int c = 0; c < size; ++c) {
+      in_box |= uint32_t(!(x < x_lo[c]) & !(x > x_hi[c]) & !(y < y_lo[c]) & !(y > y_hi[c])) << c;
+      nearer |= uint32_t(z_min[c] < hide_depth) << c;
+    }
+#endif
+    return in_box & (nearer | joint);
+  }
+};
+
 // Strictly inside a counter-clockwise convex polygon.
 bool inside(const Outline& o, double x, double y) {
   if (x <= o.x_min || x >= o.x_max || y <= o.y_min || y >= o.y_max) return false;
@@ -548,14 +600,10 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
     const int n = samples_per_solid_[si];
     // Solids that may cover part of this outline: bounding boxes overlap
     // (1 px margin) and some part is nearer than this solid's farthest point.
-    // Each candidate with what the per-sample test reads, packed (an Outline is
-    // kilobytes; these few fields sit in one cache line per candidate).
-    struct Candidate {
-      double x_lo, x_hi, y_lo, y_hi;  // bounding box with the 1 px margin
-      int solid;
-    };
-    std::array<Candidate, kNumSolids> candidates;
-    int num_candidates = 0;
+    // Their boxes and nearest depths side by side, for the per-sample mask.
+    CandidateSet cs;
+    const int child = (si != kPalmSolid && (si - 1) % kBonesPerDigit < 2) ? si + 1 : -1;
+    uint32_t parent_bit = 0, child_bit = 0;  // the joint neighbours' bits in the mask
     if (o.size >= 3) {
       const double z_max = o.z_max_mm;
       for (int sj = 0; sj < kNumSolids; ++sj) {
@@ -565,8 +613,9 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
           continue;
         const bool neighbour = sj == parent[si] || parent[sj] == si;
         if (!neighbour && q.z_min_mm >= z_max - config_.occlusion_tolerance_mm) continue;
-        candidates[num_candidates++] =
-            Candidate{q.x_min - 1, q.x_max + 1, q.y_min - 1, q.y_max + 1, sj};
+        if (sj == parent[si]) parent_bit = 1u << cs.size;
+        if (sj == child) child_bit = 1u << cs.size;
+        cs.add(q, sj);
       }
     }
     if (o.size < 3 || o.perimeter_px <= 0) {
@@ -574,9 +623,6 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
         out.samples[k] = EdgeSample{0, 0, 0, 0, 0, int16_t(si), false};
       continue;
     }
-    // Solids sharing a joint with si: at that end, the cap edge is internal
-    // to the hand wherever the neighbour covers it, whatever the depths.
-    const int child = (si != kPalmSolid && (si - 1) % kBonesPerDigit < 2) ? si + 1 : -1;
     PalmCache& pc = out.palm;
     const bool reused = si == kPalmSolid && out.palm_reused;
     const bool record = si == kPalmSolid && out.palm_recording;
@@ -633,22 +679,24 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
       const Eigen::Vector2d& p = pt.px;
       const double depth = pt.depth_mm;
 
+      // Solids sharing a joint with si: at that end, the cap edge is internal
+      // to the hand wherever the neighbour covers it, whatever the depths
+      // (the joint bit). Any other candidate must be nearer somewhere.
+      const uint32_t joint = pt.cap == 0 ? parent_bit : pt.cap == 1 ? child_bit : 0;
+      const double hide_depth = depth - config_.occlusion_tolerance_mm;
       bool hidden = false;
       const Eigen::Vector3d ray((p.x() - camera_.cx) * inv_fx, (p.y() - camera_.cy) * inv_fy, 1.0);
-      for (int c = 0; c < num_candidates && !hidden; ++c) {
-        const Candidate& cd = candidates[c];
-        if (p.x() < cd.x_lo || p.x() > cd.x_hi || p.y() < cd.y_lo || p.y() > cd.y_hi) continue;
-        const int sj = cd.solid;
-        const Outline& q = out.outlines[sj];
-        const bool joint_cap = (pt.cap == 0 && sj == parent[si]) || (pt.cap == 1 && sj == child);
-        if (joint_cap) {
-          hidden = inside(q, p.x(), p.y());
-        } else if (q.z_min_mm < depth - config_.occlusion_tolerance_mm) {
+      for (uint32_t m = cs.mask(p.x(), p.y(), hide_depth, joint); m && !hidden; m &= m - 1) {
+        const int c = __builtin_ctz(m);
+        const int sj = cs.solid[c];
+        if (joint >> c & 1) {
+          hidden = inside(out.outlines[sj], p.x(), p.y());
+        } else {
           if (!prepared[sj]) {
             targets[sj].prepare(out.pose.solids[sj]);
             prepared[sj] = true;
           }
-          hidden = targets[sj].entry(ray) < depth - config_.occlusion_tolerance_mm;
+          hidden = targets[sj].entry(ray) < hide_depth;
         }
       }
       es.visible = !hidden;
