@@ -9,9 +9,14 @@ left (Python bookkeeping: drawing particles, building simplices, the estimate).
     python bench/frame_profile.py [--config configs/paper_one_pass.json]
         [--sequence paper] [--frames 150] [--seed 0]
 
+"cores busy" is the process's CPU time over the stage's wall time: how much of the
+machine the stage keeps working. libgomp's threads spin while they wait, which
+counts as busy; run with OMP_WAIT_POLICY=passive to see the idle share (it hardly
+changes the speed here).
+
 The last line is one JSON object: `fps`, `ms_per_frame`, `mean_px` (2-D keypoint
-error against the ground truth), and per stage
-`{stage}_ms`, `{stage}_evals` and `{stage}_us_per_eval`, plus `other_ms`.
+error against the ground truth), `cores_busy`, and per stage `{stage}_ms`,
+`{stage}_evals`, `{stage}_us_per_eval` and `{stage}_cores_busy`, plus `other_ms`.
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ def main() -> None:
     tracker = Tracker(model, camera, config, load_feasible_space(config, seed=0), seed=a.seed)
 
     seconds = collections.defaultdict(float)
+    cpu = collections.defaultdict(float)  # process CPU time, all threads
     evals = collections.defaultdict(int)
     run, observe = tracker._run, tracker.observe
 
@@ -58,28 +64,32 @@ def main() -> None:
         stage = STAGE.get(len(free), f"{len(free)}_dof")
         if evaluator is not None and stage == "global":
             stage = "polish_global"
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         r = run(obs, starts, simplices, free, *args, evaluator=evaluator, **kw)
         seconds[stage] += time.perf_counter() - t
+        cpu[stage] += time.process_time() - c
         evals[stage] += int(r["nfev"].sum())
         return r
 
     def timed_observe(frame):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         obs = observe(frame)
         seconds["observe"] += time.perf_counter() - t
+        cpu["observe"] += time.process_time() - c
         return obs
 
     tracker._run, tracker.observe = timed_run, timed_observe
     tracker.initialise(frames[0], np.asarray(gt["frames"][0]["state"], dtype=float))
     seconds.clear()  # frame 0's observation belongs to the initialisation
+    cpu.clear()
     errors = []
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for i, frame in enumerate(frames[1:], start=1):
         est = tracker.step(frame)
         truth = np.asarray(gt["frames"][i]["keypoints_2d_px"])
         errors.append(np.linalg.norm(camera.project(model.keypoints(est.state)) - truth, axis=1))
     total = time.perf_counter() - t0
+    total_cpu = time.process_time() - c0
     n = len(frames) - 1
     print(
         f"{a.config} on {seq.name}: {n / total:.2f} frames/s, {1000 * total / n:.1f} ms a frame, "
@@ -89,23 +99,36 @@ def main() -> None:
         "fps": n / total,
         "ms_per_frame": 1000 * total / n,
         "mean_px": float(np.mean(errors)),
+        "cores_busy": total_cpu / total,
     }
-    print(f"{'stage':<14} {'ms/frame':>9} {'share':>6} {'evals/frame':>12} {'us/eval':>8}")
+    # cores busy = CPU time / wall time of the stage: how much of the machine it uses.
+    print(
+        f"{'stage':<14} {'ms/frame':>9} {'share':>6} {'evals/frame':>12} {'us/eval':>8} "
+        f"{'cores busy':>10}"
+    )
     for stage, s in seconds.items():
         per_eval = 1e6 * s / evals[stage] if evals[stage] else float("nan")
         print(
             f"{stage:<14} {1000 * s / n:9.1f} {100 * s / total:5.1f}% {evals[stage] / n:12.0f} "
-            f"{per_eval:8.1f}"
+            f"{per_eval:8.1f} {cpu[stage] / s:10.2f}"
         )
         figures.update(
             {
                 f"{stage}_ms": 1000 * s / n,
                 f"{stage}_evals": evals[stage] / n,
                 f"{stage}_us_per_eval": per_eval if evals[stage] else None,
+                f"{stage}_cores_busy": cpu[stage] / s,
             }
         )
     other = total - sum(seconds.values())
-    print(f"{'other':<14} {1000 * other / n:9.1f} {100 * other / total:5.1f}%")
+    other_cpu = total_cpu - sum(cpu.values())
+    print(
+        f"{'other':<14} {1000 * other / n:9.1f} {100 * other / total:5.1f}% {'':>12} {'':>8} "
+        f"{other_cpu / other:10.2f}"
+    )
+    print(
+        f"{'frame':<14} {1000 * total / n:9.1f} {'':>6} {'':>12} {'':>8} {total_cpu / total:10.2f}"
+    )
     figures["other_ms"] = 1000 * other / n
     print(json.dumps(figures))
 

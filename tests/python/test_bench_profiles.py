@@ -2,6 +2,7 @@
 tiny budget."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -34,6 +35,9 @@ def test_frame_profile_accounts_for_the_frame(tmp_path):
     total = sum(f[f"{s}_ms"] for s in stages) + f["other_ms"]
     assert abs(total - f["ms_per_frame"]) < 1e-6 * f["ms_per_frame"], f
     assert 0 < f["mean_px"] < 10, f  # tracked from the truth of frame 0, five frames
+    # CPU over wall time: at most every core, and some work in every stage.
+    for key in ["cores_busy"] + [f"{s}_cores_busy" for s in stages]:
+        assert 0 < f[key] <= (os.cpu_count() or 1) + 0.25, (key, f)
 
 
 def test_likelihood_bias_sees_the_inset_move_the_depth_optimum(tmp_path):
