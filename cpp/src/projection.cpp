@@ -388,11 +388,42 @@ struct CandidateSet {
 };
 
 // Strictly inside a counter-clockwise convex polygon.
+// The definition: p is left of every edge (cross > 0).
+bool inside_every_edge(const Outline& o, const Eigen::Vector2d& p) {
+  for (int i = 0, j = o.size - 1; i < o.size; j = i++)
+    if (cross(o.px[j], o.px[i], p) <= 0) return false;
+  return true;
+}
+
+// The same answer in O(log n) crosses: the two edges at vertex 0, a binary
+// search for the wedge (v0, v_lo, v_lo+1) of the fan from vertex 0 that holds
+// p, then that wedge's outer edge. Every edge cross it takes is the
+// definition's own expression; where p lies within kMargin of a fan diagonal
+// or of the outer edge (then rounding could put it on either side of an edge
+// this test skips, at v_lo or v_lo+1), the definition decides.
 bool inside(const Outline& o, double x, double y) {
   if (x <= o.x_min || x >= o.x_max || y <= o.y_min || y >= o.y_max) return false;
   const Eigen::Vector2d p(x, y);
-  for (int i = 0, j = o.size - 1; i < o.size; j = i++)
-    if (cross(o.px[j], o.px[i], p) <= 0) return false;
+  const int n = o.size;
+  constexpr double kMargin = 1e-6;  // px²; crosses of in-image points carry ~1e-11 of rounding
+  if (n < 4) return inside_every_edge(o, p);
+  if (cross(o.px[0], o.px[1], p) <= 0 || cross(o.px[n - 1], o.px[0], p) <= 0) return false;
+  int lo = 1, hi = n - 1;  // p is left of v0 -> v_lo and not left of v0 -> v_hi
+  double d_lo = kMargin, d_hi = -kMargin;
+  while (hi - lo > 1) {
+    const int mid = (lo + hi) / 2;
+    const double d = cross(o.px[0], o.px[mid], p);
+    if (d > 0) {
+      lo = mid;
+      d_lo = d;
+    } else {
+      hi = mid;
+      d_hi = d;
+    }
+  }
+  const double e = cross(o.px[lo], o.px[hi], p);
+  if (e <= 0) return false;
+  if (d_lo < kMargin || d_hi > -kMargin || e < kMargin) return inside_every_edge(o, p);
   return true;
 }
 
