@@ -385,7 +385,48 @@ struct CandidateSet {
 #endif
     return in_box & (nearer | joint);
   }
+
+  // Bit c set: candidate c's box overlaps [x0, x1] x [y0, y1] (the
+  // comparisons of `!(lo > x1) && !(hi < x0)`) and its nearest depth is not
+  // at or beyond z_limit, or c's bit is in `always`.
+  uint32_t overlapping(double x0, double x1, double y0, double y1, double z_limit,
+                       uint32_t always) const {
+    uint32_t apart = 0, farther = 0;
+#if defined(__SSE2__)
+    const __m128d vx0 = _mm_set1_pd(x0), vx1 = _mm_set1_pd(x1), vy0 = _mm_set1_pd(y0),
+                  vy1 = _mm_set1_pd(y1), vz = _mm_set1_pd(z_limit);
+    for (int c = 0; c < size; c += 2) {
+      const __m128d out = _mm_or_pd(_mm_or_pd(_mm_cmpgt_pd(_mm_load_pd(&x_lo[c]), vx1),
+                                              _mm_cmplt_pd(_mm_load_pd(&x_hi[c]), vx0)),
+                                    _mm_or_pd(_mm_cmpgt_pd(_mm_load_pd(&y_lo[c]), vy1),
+                                              _mm_cmplt_pd(_mm_load_pd(&y_hi[c]), vy0)));
+      apart |= uint32_t(_mm_movemask_pd(out)) << c;
+      farther |= uint32_t(_mm_movemask_pd(_mm_cmpge_pd(_mm_load_pd(&z_min[c]), vz))) << c;
+    }
+#else
+    for (int c = 0; c < size; ++c) {
+      apart |= uint32_t((x_lo[c] > x1) | (x_hi[c] < x0) | (y_lo[c] > y1) | (y_hi[c] < y0)) << c;
+      farther |= uint32_t(z_min[c] >= z_limit) << c;
+    }
+#endif
+    return ~apart & ~(farther & ~always) & ((1u << size) - 1);
+  }
 };
+
+// Per solid, the solids it shares a joint with (bits by solid index).
+const std::array<uint32_t, kNumSolids>& joint_neighbours() {
+  static const std::array<uint32_t, kNumSolids> bits = [] {
+    const auto& parent = HandModel::solid_parent();
+    std::array<uint32_t, kNumSolids> b{};
+    for (int s = 0; s < kNumSolids; ++s)
+      if (parent[size_t(s)] >= 0) {
+        b[size_t(s)] |= 1u << parent[size_t(s)];
+        b[size_t(parent[size_t(s)])] |= 1u << s;
+      }
+    return b;
+  }();
+  return bits;
+}
 
 // Strictly inside a counter-clockwise convex polygon.
 // The definition: p is left of every edge (cross > 0).
@@ -626,27 +667,32 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
   std::array<RayTarget, kNumSolids> targets;
   std::array<bool, kNumSolids> prepared{};
   const double inv_fx = 1.0 / camera_.fx, inv_fy = 1.0 / camera_.fy;
+  // Every projected solid's box and nearest depth, slot = solid index.
+  CandidateSet solids;
+  uint32_t projected = 0;
+  for (int sj = 0; sj < kNumSolids; ++sj) {
+    solids.add(out.outlines[sj], sj);
+    projected |= uint32_t(out.outlines[sj].size >= 3) << sj;
+  }
   for (int si = 0; si < kNumSolids; ++si) {
     const Outline& o = out.outlines[si];
     const int n = samples_per_solid_[si];
     // Solids that may cover part of this outline: bounding boxes overlap
-    // (1 px margin) and some part is nearer than this solid's farthest point.
-    // Their boxes and nearest depths side by side, for the per-sample mask.
+    // (1 px margin) and some part is nearer than this solid's farthest point
+    // (any part, for a solid sharing a joint with it). Their boxes and
+    // nearest depths side by side, for the per-sample mask.
     CandidateSet cs;
     const int child = (si != kPalmSolid && (si - 1) % kBonesPerDigit < 2) ? si + 1 : -1;
     uint32_t parent_bit = 0, child_bit = 0;  // the joint neighbours' bits in the mask
     if (o.size >= 3) {
-      const double z_max = o.z_max_mm;
-      for (int sj = 0; sj < kNumSolids; ++sj) {
-        const Outline& q = out.outlines[sj];
-        if (sj == si || q.size < 3 || q.x_min - 1 > o.x_max || q.x_max + 1 < o.x_min ||
-            q.y_min - 1 > o.y_max || q.y_max + 1 < o.y_min)
-          continue;
-        const bool neighbour = sj == parent[si] || parent[sj] == si;
-        if (!neighbour && q.z_min_mm >= z_max - config_.occlusion_tolerance_mm) continue;
+      const uint32_t near = solids.overlapping(o.x_min, o.x_max, o.y_min, o.y_max,
+                                               o.z_max_mm - config_.occlusion_tolerance_mm,
+                                               joint_neighbours()[size_t(si)]);
+      for (uint32_t m = near & projected & ~(1u << si); m; m &= m - 1) {
+        const int sj = __builtin_ctz(m);
         if (sj == parent[si]) parent_bit = 1u << cs.size;
         if (sj == child) child_bit = 1u << cs.size;
-        cs.add(q, sj);
+        cs.add(out.outlines[sj], sj);
       }
     }
     if (o.size < 3 || o.perimeter_px <= 0) {
