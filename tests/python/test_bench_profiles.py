@@ -77,3 +77,24 @@ def test_likelihood_bench_names_its_figures_and_checks_the_palm_reuse():
         assert f[f"us_per_eval_1core_{tag}"] > 0 and f[f"speedup_vs_reference_{tag}"] > 0, tag
     for name in ("fingers", "mixed"):
         assert f[f"palm_reuse_speedup_320x240_{name}"] > 0, f
+
+
+def test_compare_builds_finds_a_build_identical_to_itself():
+    import handtrack
+
+    installed = Path(handtrack.__file__).resolve().parent.parent
+    f = run("compare_builds.py", "--other", str(installed), "--rounds", "2", "--states", "200")
+    assert f["identical"] is True, f
+    for kind in ("mixed", "held"):
+        assert f[f"{kind}_us_this"] > 0 and f[f"{kind}_us_other"] > 0, f
+        assert 0.2 < f[f"{kind}_speedup"] < 5, f  # the same build: near 1 on a quiet machine
+
+
+def test_compare_builds_refuses_a_folder_without_handtrack(tmp_path):
+    done = subprocess.run(
+        [sys.executable, str(REPO / "bench" / "compare_builds.py"), "--other", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode != 0 and "no handtrack package" in done.stderr, done.stderr
