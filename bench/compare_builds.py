@@ -6,17 +6,18 @@ The other build is a separate install, e.g. of an older commit:
     git worktree add /tmp/old <commit>
     (cd /tmp/old && pip install --no-build-isolation --no-deps --target /tmp/htold \\
         -Cbuild-dir=/tmp/build_old .)
-    python bench/compare_builds.py --other /tmp/htold [--rounds 10]
+    python bench/compare_builds.py --other /tmp/htold [--rounds 200] [--states 500]
 
 Each build runs in its own process (one module name, two builds), on the scene of
 bench/likelihood.py (320x240, K = 200, orientation gating on): first both write the
 log-likelihoods of the same states at W = 6, 10 and 20, with and without gating,
-which must be equal to the last bit; then, in alternating rounds, each times the
-same states (2,000 by default) on one core, once with everything perturbed
-("mixed", as the global search evaluates) and once with the global pose held
-("held", as the finger search does).
-The machine is shared and its speed drifts, so the figure is the median of the
-per-round ratios, not a ratio of medians. The last line is one JSON object.
+which must be equal to the last bit; then two long-lived processes, one per build,
+are asked in turn (shuffled each round) to time a batch of the same states on one
+core (500 by default, 200 rounds), once with everything perturbed ("mixed", as the
+global search evaluates) and once with the global pose held ("held", as the finger
+search does). The machine is shared and its speed drifts by 10-40 % within
+minutes, so the figure is the median of the per-round ratios, not a ratio of
+medians. The last line is one JSON object.
 """
 
 from __future__ import annotations
@@ -58,27 +59,31 @@ if sys.argv[2] == "values":
                 out[f"{name}_W{w}_gate{int(gate)}"] = ev.log_likelihood(obs, st, num_threads=1)
     np.savez(sys.argv[4], **out)
 else:
+    # Serve timed batches: one line in ("mixed" or "held"), microseconds per
+    # evaluation out, until stdin closes.
     ev = _core.HandEvaluator(proj, ht.LikelihoodConfig(orientation_gating=True))
-    us = {}
-    for name, st in (("mixed", mixed), ("held", held)):
-        t = []
-        for _ in range(5):
-            t0 = time.process_time()
-            ev.log_likelihood(obs, st, num_threads=1)
-            t.append(time.process_time() - t0)
-        us[name] = float(np.median(t)) / len(st) * 1e6
-    print(json.dumps(us))
+    sets = {"mixed": mixed, "held": held}
+    print("ready", flush=True)
+    for line in sys.stdin:
+        st = sets[line.strip()]
+        t0 = time.process_time()
+        ev.log_likelihood(obs, st, num_threads=1)
+        print((time.process_time() - t0) / len(st) * 1e6, flush=True)
 """
 
 
-def run(pythonpath: str | None, *args: str) -> str:
+def worker_env(pythonpath: str | None) -> dict:
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     env.pop("PYTHONPATH", None)
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
+    return env
+
+
+def run(pythonpath: str | None, *args: str) -> str:
     done = subprocess.run(
         [sys.executable, "-c", WORKER, str(HERE), *args],
-        env=env,
+        env=worker_env(pythonpath),
         capture_output=True,
         text=True,
         check=False,
@@ -88,11 +93,30 @@ def run(pythonpath: str | None, *args: str) -> str:
     return done.stdout
 
 
+def start_timer(pythonpath: str | None, states: int) -> subprocess.Popen:
+    p = subprocess.Popen(
+        [sys.executable, "-c", WORKER, str(HERE), "time", str(states)],
+        env=worker_env(pythonpath),
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    if p.stdout.readline().strip() != "ready":
+        sys.exit(f"the timing worker failed to start (PYTHONPATH={pythonpath})")
+    return p
+
+
+def timed(p: subprocess.Popen, kind: str) -> float:
+    p.stdin.write(kind + "\n")
+    p.stdin.flush()
+    return float(p.stdout.readline())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--other", required=True, type=Path, help="the other build's install dir")
-    ap.add_argument("--rounds", type=int, default=10)
-    ap.add_argument("--states", type=int, default=2000, help="states per set")
+    ap.add_argument("--rounds", type=int, default=200)
+    ap.add_argument("--states", type=int, default=500, help="states per set (a timed batch)")
     a = ap.parse_args()
     if not (a.other / "handtrack").is_dir():
         sys.exit(f"--other: no handtrack package in {a.other}")
@@ -107,17 +131,22 @@ def main() -> None:
         differ = [k for k in keys if not np.array_equal(values["this"][k], values["other"][k])]
     print(f"log-likelihoods of {len(keys)} x {a.states} states: {len(differ)} sets differ {differ}")
 
-    times = {name: [] for name in builds}
-    for r in range(a.rounds):
-        order = list(builds) if r % 2 == 0 else list(reversed(builds))
-        for name in order:
-            times[name].append(
-                json.loads(run(builds[name], "time", str(a.states)).strip().splitlines()[-1])
-            )
+    # One long-lived process per build, asked in turn for a timed batch (the order
+    # shuffled each round, one busy at a time), so that a slow spell of the shared
+    # machine falls on both builds alike.
+    timers = {name: start_timer(path, a.states) for name, path in builds.items()}
+    rng = np.random.default_rng(0)
+    times = {name: {"mixed": [], "held": []} for name in builds}
+    for _ in range(a.rounds):
+        for kind in ("mixed", "held"):
+            for name in rng.permutation(list(builds)):
+                times[name][kind].append(timed(timers[name], kind))
+    for p in timers.values():
+        p.stdin.close()
+        p.wait()
     figures = {"identical": not differ, "rounds": a.rounds}
     for kind in ("mixed", "held"):
-        this = [t[kind] for t in times["this"]]
-        other = [t[kind] for t in times["other"]]
+        this, other = times["this"][kind], times["other"][kind]
         ratio = statistics.median(o / t for o, t in zip(other, this))
         faster = sum(o > t for o, t in zip(other, this))
         print(
