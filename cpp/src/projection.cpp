@@ -292,13 +292,17 @@ struct RayTarget {
     rb2 = s.rb * s.rb;
   }
 
-  double entry(const Eigen::Vector3d& dir) const {
+  // Whether the ray along `dir` enters the solid before depth `limit`: the
+  // entry depth of solid.cpp < limit, i.e. some intersection before it, so
+  // the test stops at the first one (a sample hidden by a finger's side
+  // skips the caps' divisions) and the slab at the first face that decides.
+  bool hides(const Eigen::Vector3d& dir, double limit) const {
     if (slab) {
       double t_in = 0, t_out = kInf;
       for (int f = 0; f < 6; ++f) {
         const double nd = n[f].dot(dir);
         if (std::abs(nd) < 1e-15) {
-          if (-np[f] > 0) t_out = -kInf;
+          if (-np[f] > 0) return false;  // outside a face it runs parallel to
           continue;
         }
         const double t = np[f] / nd;
@@ -306,36 +310,35 @@ struct RayTarget {
           t_out = std::min(t_out, t);
         else
           t_in = std::max(t_in, t);
+        if (!(t_in < limit) || t_out < t_in) return false;  // t_in only grows, t_out only falls
       }
-      return (t_in <= t_out && t_in > 0) ? t_in : kInf;
+      return t_in > 0;
     }
-    if (empty) return kInf;
+    if (empty) return false;
     const double du = dir.dot(u);
     const Eigen::Vector3d wd = dir - du * u;
     const double r1 = k * du;
     const double A = wd.squaredNorm() - r1 * r1;
     const double B = 2 * (wd.dot(w0) - r0 * r1);
-    double best = kInf;
     auto lateral = [&](double t) {
       const double h = du * t + au;
-      if (t > 0 && h >= 0 && h <= length && r0 + r1 * t >= 0) best = std::min(best, t);
+      return t > 0 && h >= 0 && h <= length && r0 + r1 * t >= 0 && t < limit;
     };
     if (std::abs(A) > 1e-12) {
       const double disc = B * B - 4 * A * C;
       if (disc >= 0) {
         const double sq = std::sqrt(disc);
-        lateral((-B - sq) / (2 * A));
-        lateral((-B + sq) / (2 * A));
+        if (lateral((-B - sq) / (2 * A)) || lateral((-B + sq) / (2 * A))) return true;
       }
     } else if (std::abs(B) > 1e-12) {
-      lateral(-C / B);
+      if (lateral(-C / B)) return true;
     }
     if (std::abs(du) > 1e-12) {
       const double ta = -au / du, tb = (length - au) / du;
-      if (ta > 0 && ta < best && (ta * dir - cap_a).squaredNorm() <= ra2) best = ta;
-      if (tb > 0 && tb < best && (tb * dir - cap_b).squaredNorm() <= rb2) best = tb;
+      if (ta > 0 && ta < limit && (ta * dir - cap_a).squaredNorm() <= ra2) return true;
+      if (tb > 0 && tb < limit && (tb * dir - cap_b).squaredNorm() <= rb2) return true;
     }
-    return best;
+    return false;
   }
 };
 
@@ -773,7 +776,7 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
             targets[sj].prepare(out.pose.solids[sj]);
             prepared[sj] = true;
           }
-          hidden = targets[sj].entry(ray) < hide_depth;
+          hidden = targets[sj].hides(ray, hide_depth);
         }
       }
       es.visible = !hidden;
