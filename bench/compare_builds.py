@@ -18,6 +18,14 @@ global search evaluates) and once with the global pose held ("held", as the fing
 search does). The machine is shared and its speed drifts by 10-40 % within
 minutes, so the figure is the median of the per-round ratios, not a ratio of
 medians. The last line is one JSON object.
+
+With --tracker CONFIG both builds instead track the same rendered sequence as
+bench/frame_profile.py does (from the truth of frame 0, --seed), one frame each in
+shuffled turn: the estimates must be equal on every frame, and the figure is the
+median per-frame time ratio:
+
+    python bench/compare_builds.py --other /tmp/htold --tracker configs/paper_one_pass.json \
+        [--sequence paper] [--frames 60] [--seed 0]
 """
 
 from __future__ import annotations
@@ -72,6 +80,36 @@ else:
 """
 
 
+TRACK_WORKER = r"""
+import hashlib, json, sys, time
+from pathlib import Path
+sys.path.insert(0, sys.argv[1])
+import cv2, numpy as np, handtrack as ht
+from handtrack.config import TrackerConfig
+from handtrack.io import read_json
+from handtrack.pipeline import load_feasible_space
+from handtrack.tracker import Tracker
+
+# The set-up of bench/frame_profile.py: the truth of frame 0, the tracker's seed.
+seq, config, seed = Path(sys.argv[2]), TrackerConfig.from_file(sys.argv[3]), int(sys.argv[4])
+gt = read_json(seq / "gt.json")
+camera = ht.Camera.from_json(seq / "camera.json")
+model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
+frames = [cv2.imread(str(p)) for p in sorted((seq / "frames").iterdir())]
+tracker = Tracker(model, camera, config, load_feasible_space(config, seed=0), seed=seed)
+tracker.initialise(frames[0], np.asarray(gt["frames"][0]["state"], dtype=float))
+print("ready", flush=True)
+# Serve frames: one line in, the next frame tracked; its seconds and a digest of
+# the estimate out.
+for i, _ in enumerate(sys.stdin, start=1):
+    t0 = time.perf_counter()
+    est = tracker.step(frames[i])
+    seconds = time.perf_counter() - t0
+    digest = hashlib.sha1(np.ascontiguousarray(est.state, dtype=float).tobytes()).hexdigest()
+    print(json.dumps({"seconds": seconds, "state": digest}), flush=True)
+"""
+
+
 def worker_env(pythonpath: str | None) -> dict:
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     env.pop("PYTHONPATH", None)
@@ -93,9 +131,9 @@ def run(pythonpath: str | None, *args: str) -> str:
     return done.stdout
 
 
-def start_timer(pythonpath: str | None, states: int) -> subprocess.Popen:
+def start_timer(pythonpath: str | None, *args: str, worker: str = WORKER) -> subprocess.Popen:
     p = subprocess.Popen(
-        [sys.executable, "-c", WORKER, str(HERE), "time", str(states)],
+        [sys.executable, "-c", worker, str(HERE), *args],
         env=worker_env(pythonpath),
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
@@ -106,10 +144,50 @@ def start_timer(pythonpath: str | None, states: int) -> subprocess.Popen:
     return p
 
 
-def timed(p: subprocess.Popen, kind: str) -> float:
-    p.stdin.write(kind + "\n")
+def ask(p: subprocess.Popen, line: str) -> str:
+    p.stdin.write(line + "\n")
     p.stdin.flush()
-    return float(p.stdout.readline())
+    return p.stdout.readline()
+
+
+def compare_tracks(builds: dict, a: argparse.Namespace) -> None:
+    """Both builds track the same rendered sequence, one frame each in shuffled
+    turn: identical estimates, and the frame-time ratio."""
+    from paper_table import rendered_sequence  # this script's folder is on sys.path
+
+    seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
+    args = (str(seq), str(a.tracker), str(a.seed))
+    workers = {n: start_timer(p, *args, worker=TRACK_WORKER) for n, p in builds.items()}
+    rng = np.random.default_rng(0)
+    seconds = {n: [] for n in builds}
+    digests = {n: [] for n in builds}
+    for _ in range(1, a.frames):
+        for name in rng.permutation(list(builds)):
+            r = json.loads(ask(workers[name], "step"))
+            seconds[name].append(r["seconds"])
+            digests[name].append(r["state"])
+    for p in workers.values():
+        p.stdin.close()
+        p.wait()
+    same = sum(x == y for x, y in zip(digests["this"], digests["other"]))
+    n = a.frames - 1
+    this, other = sum(seconds["this"]), sum(seconds["other"])
+    ratio = statistics.median(o / t for o, t in zip(seconds["other"], seconds["this"]))
+    faster = sum(o > t for o, t in zip(seconds["other"], seconds["this"]))
+    print(
+        f"{a.tracker} on {seq.name}: estimates equal on {same} of {n} frames; this "
+        f"{n / this:.2f} frames/s, other {n / other:.2f}; per frame, other / this "
+        f"{ratio:.3f} (median; this faster on {faster} of {n})"
+    )
+    figures = {
+        "identical_frames": same,
+        "frames": n,
+        "fps_this": n / this,
+        "fps_other": n / other,
+        "frame_speedup": ratio,
+        "frames_faster": faster,
+    }
+    print(json.dumps(figures))
 
 
 def main() -> None:
@@ -117,10 +195,22 @@ def main() -> None:
     ap.add_argument("--other", required=True, type=Path, help="the other build's install dir")
     ap.add_argument("--rounds", type=int, default=200)
     ap.add_argument("--states", type=int, default=500, help="states per set (a timed batch)")
+    ap.add_argument(
+        "--tracker",
+        type=Path,
+        help="a TrackerConfig JSON: compare whole tracked frames instead of evaluations",
+    )
+    ap.add_argument("--sequence", default="paper", help="with --tracker: the rendered sequence")
+    ap.add_argument("--frames", type=int, default=60, help="with --tracker")
+    ap.add_argument("--seed", type=int, default=0, help="with --tracker: sequence and tracker")
+    ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
     a = ap.parse_args()
     if not (a.other / "handtrack").is_dir():
         sys.exit(f"--other: no handtrack package in {a.other}")
     builds = {"this": None, "other": str(a.other)}
+    if a.tracker:
+        compare_tracks(builds, a)
+        return
 
     with tempfile.TemporaryDirectory() as tmp:
         values = {}
@@ -134,13 +224,13 @@ def main() -> None:
     # One long-lived process per build, asked in turn for a timed batch (the order
     # shuffled each round, one busy at a time), so that a slow spell of the shared
     # machine falls on both builds alike.
-    timers = {name: start_timer(path, a.states) for name, path in builds.items()}
+    timers = {name: start_timer(path, "time", str(a.states)) for name, path in builds.items()}
     rng = np.random.default_rng(0)
     times = {name: {"mixed": [], "held": []} for name in builds}
     for _ in range(a.rounds):
         for kind in ("mixed", "held"):
             for name in rng.permutation(list(builds)):
-                times[name][kind].append(timed(timers[name], kind))
+                times[name][kind].append(float(ask(timers[name], kind)))
     for p in timers.values():
         p.stdin.close()
         p.wait()

@@ -90,6 +90,20 @@ def test_compare_builds_finds_a_build_identical_to_itself():
         assert 0.2 < f[f"{kind}_speedup"] < 5, f  # the same build: near 1 on a quiet machine
 
 
+def test_compare_builds_tracks_the_same_frames_with_the_same_build(tmp_path):
+    import handtrack
+
+    installed = Path(handtrack.__file__).resolve().parent.parent
+    (config,) = config_args(tmp_path, {"light": {}})[1:]
+    f = run(
+        "compare_builds.py",
+        *("--other", str(installed), "--tracker", config, "--frames", "5"),
+        *("--out", str(tmp_path / "t")),
+    )
+    assert f["frames"] == 4 and f["identical_frames"] == 4, f  # same build, same seed
+    assert f["fps_this"] > 0 and f["fps_other"] > 0, f
+
+
 def test_compare_builds_refuses_a_folder_without_handtrack(tmp_path):
     done = subprocess.run(
         [sys.executable, str(REPO / "bench" / "compare_builds.py"), "--other", str(tmp_path)],
