@@ -716,7 +716,7 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
     // the walk moves on to the next edge.
     double edge_start = 0, edge_len = o.edge_px[0];
     int e1 = 1;
-    Eigen::Vector2d d;
+    Eigen::Vector2d d(1, 0);  // set by enter_edge before any use
     int8_t cap = 0;
     auto enter_edge = [&] {
       e1 = edge + 1 == o.size ? 0 : edge + 1;
