@@ -11,7 +11,7 @@ In the same run, a straightforward reference: the same C++ projection
 (outlines, edge samples), then full-frame cv2.fillPoly rasterisation,
 cv2.bitwise_xor and cv2.countNonZero for the silhouette term, and the
 per-sample normal search in numpy for the edge term. Then what reusing the
-palm saves (ProjectionConfig.reuse_palm) on a finger search's states, whose
+palm saves (ProjectionConfig.reuse_solids) on a finger search's states, whose
 global pose is held, and on states whose global pose moves. The last line
 printed is one JSON object of named figures.
 
@@ -154,14 +154,14 @@ def main() -> None:
 
 
 def palm_reuse(args, figures, rng) -> None:
-    """What reusing the palm (ProjectionConfig.reuse_palm) saves where a finger search
+    """What reusing the palm (ProjectionConfig.reuse_solids) saves where a finger search
     evaluates: the global pose held, the fingers perturbed. Same scene (320x240, K =
     200); the two evaluators give identical values. One core, CPU time of the two
     asked in turn, median of the per-round ratios (the box is shared)."""
     proj, obs, x = make_scene((320, 240), 200)
     cfg = ht.LikelihoodConfig()
     off_cfg = ht.ProjectionConfig()
-    off_cfg.reuse_palm = False
+    off_cfg.reuse_solids = False
     on = _core.HandEvaluator(proj, cfg)
     off = _core.HandEvaluator(ht.Projector(proj.model, proj.camera, off_cfg), cfg)
     held = np.tile(x, (args.states, 1))

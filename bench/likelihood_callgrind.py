@@ -17,7 +17,7 @@ M points).
 --general-hull evaluates with ProjectionConfig.general_hull (the sort +
 monotone-chain outline for frustums) for a before/after in the same tree.
 --hold-global perturbs the fingers only (a finger search's states);
---no-reuse-palm turns ProjectionConfig.reuse_palm off (what reusing saves).
+--no-reuse-solids turns ProjectionConfig.reuse_solids off (what reusing saves).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ def main() -> None:
     parser.add_argument("--K", type=int, default=200)
     parser.add_argument("--general-hull", action="store_true")
     parser.add_argument("--hold-global", action="store_true", help="perturb the fingers only")
-    parser.add_argument("--no-reuse-palm", action="store_true")
+    parser.add_argument("--no-reuse-solids", action="store_true")
     parser.add_argument("--circle-points", type=int, default=16, help="points per cap circle")
     parser.add_argument(
         "--circle-tolerance",
@@ -64,7 +64,7 @@ def main() -> None:
     pc = ht.ProjectionConfig()
     pc.num_samples = args.K
     pc.general_hull = args.general_hull
-    pc.reuse_palm = not args.no_reuse_palm
+    pc.reuse_solids = not args.no_reuse_solids
     pc.circle_points = args.circle_points
     if args.circle_tolerance is not None:
         pc.circle_tolerance_px = args.circle_tolerance

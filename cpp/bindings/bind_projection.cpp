@@ -42,9 +42,10 @@ void bind_projection(py::module_& m) {
       .def_readwrite("general_hull", &ProjectionConfig::general_hull,
                      "frustum outlines by the general convex hull instead of the direct merge of "
                      "the two cap polygons (same result, slower; for tests and benchmarks)")
-      .def_readwrite("reuse_palm", &ProjectionConfig::reuse_palm,
-                     "reuse the palm's outline, edge samples and silhouette rows between "
-                     "evaluations that hold the global pose (same result; off to measure it)");
+      .def_readwrite("reuse_solids", &ProjectionConfig::reuse_solids,
+                     "reuse a solid's outline, edge samples and silhouette rows between "
+                     "evaluations that leave it where it was, as the palm while the global pose "
+                     "is held (same result; off to measure it)");
 
   py::class_<Projector>(m, "Projector", "Projects hand states into the image.")
       .def(py::init<const HandModel&, const Camera&, const ProjectionConfig&>(), py::arg("model"),

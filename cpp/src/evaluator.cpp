@@ -19,16 +19,25 @@ LikelihoodParts HandEvaluator::evaluate(const Observation& obs, const double* st
                                         ProjectedHand& ws) const {
   projector_.project(state, ws);
   EdgeSumMemo* memo = nullptr;
-  if ((ws.palm_reused || ws.palm_recording) && obs.id != 0) {
-    // The palm's samples come first (solid-major); their edge sums hold
-    // while projection reuses the palm on the same observation and model.
-    memo = &ws.palm_edge_sums;
-    const size_t n = size_t(projector_.samples_per_solid()[kPalmSolid]);
-    if (!ws.palm_reused || memo->observation != obs.id || memo->model != likelihood_.id() ||
-        memo->sums.size() != n) {
+  if ((ws.any_reused || ws.any_recording) && obs.id != 0) {
+    // A reused solid's samples are the same as at the last call, so are their
+    // edge sums on the same observation and model; every other solid's are
+    // forgotten (NaN), computed, and remembered for the next call.
+    memo = &ws.edge_sums;
+    const size_t k = ws.samples.size();
+    if (memo->observation != obs.id || memo->model != likelihood_.id() || memo->sums.size() != k) {
       memo->observation = obs.id;
       memo->model = likelihood_.id();
-      memo->sums.assign(n, std::numeric_limits<double>::quiet_NaN());
+      memo->sums.assign(k, std::numeric_limits<double>::quiet_NaN());
+    } else {
+      size_t first = 0;
+      for (int si = 0; si < kNumSolids; ++si) {
+        const size_t n = size_t(projector_.samples_per_solid()[size_t(si)]);
+        if (!ws.reused[size_t(si)])
+          std::fill_n(memo->sums.begin() + std::ptrdiff_t(first), n,
+                      std::numeric_limits<double>::quiet_NaN());
+        first += n;
+      }
     }
   }
   return likelihood_parts(obs, ws.samples.data(), int(ws.samples.size()), ws.silhouette.data(),

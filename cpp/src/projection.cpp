@@ -581,30 +581,37 @@ void Projector::compute_outlines(ProjectedHand& out) const {
     h.depth[i] = p.z();
     h.cap[i] = cap;
   };
-  out.palm_reused = out.palm_recording = false;
+  out.any_reused = out.any_recording = false;
   for (int si = 0; si < kNumSolids; ++si) {
     const Solid& s = out.pose.solids[si];
     Outline& o = out.outlines[si];
     double z_min = std::numeric_limits<double>::infinity();
     int n = 0;
-    if (si == kPalmSolid && config_.reuse_palm) {
-      // Bitwise, so that a reused palm is exactly the one computed again.
-      PalmCache& pc = out.palm;
-      if (pc.projector_id == id_ &&
-          std::memcmp(pc.corners.data(), s.corners.data(), sizeof(pc.corners)) == 0) {
-        if (pc.has_points && pc.has_rows) {
-          out.palm_reused = true;  // outlines[kPalmSolid] is still this palm's
+    out.reused[si] = out.recording[si] = false;
+    if (config_.reuse_solids) {
+      // Bitwise, so that a reused solid is exactly the one computed again.
+      std::array<double, 24> key{};
+      if (s.kind == Solid::Kind::kSlab) {
+        for (int c = 0; c < 8; ++c)
+          for (int i = 0; i < 3; ++i) key[size_t(3 * c + i)] = s.corners[size_t(c)][i];
+      } else {
+        key = {s.a.x(), s.a.y(), s.a.z(), s.b.x(), s.b.y(), s.b.z(), s.ra, s.rb};
+      }
+      SolidCache& sc = out.cache[si];
+      if (sc.projector_id == id_ && std::memcmp(sc.key.data(), key.data(), sizeof key) == 0) {
+        if (sc.has_points && sc.has_rows) {
+          out.reused[si] = out.any_reused = true;  // outlines[si] is still this solid's
           continue;
         }
-        // The second call in a row with this palm: record it this time. Not
-        // the first: where the global pose moves at every call nothing repeats,
-        // and recording would only cost.
-        out.palm_recording = true;
+        // The second call in a row with this solid: record it this time. Not
+        // the first: where a solid moves at every call nothing repeats, and
+        // recording would only cost.
+        out.recording[si] = out.any_recording = true;
       } else {
-        pc.projector_id = id_;
-        pc.corners = s.corners;
+        sc.projector_id = id_;
+        sc.key = key;
       }
-      pc.has_points = pc.has_rows = false;
+      sc.has_points = sc.has_rows = false;
     }
     if (s.kind == Solid::Kind::kSlab) {
       for (const auto& c : s.corners) z_min = std::min(z_min, c.z());
@@ -703,9 +710,9 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
         out.samples[k] = EdgeSample{0, 0, 0, 0, 0, int16_t(si), false};
       continue;
     }
-    PalmCache& pc = out.palm;
-    const bool reused = si == kPalmSolid && out.palm_reused;
-    const bool record = si == kPalmSolid && out.palm_recording;
+    SolidCache& pc = out.cache[si];
+    const bool reused = out.reused[si];
+    const bool record = out.recording[si];
     if (record) {
       pc.points.resize(size_t(n));
       pc.samples.resize(size_t(n));
@@ -816,11 +823,11 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
   std::fill(count, count + rows, 0);
   constexpr double kInf = std::numeric_limits<double>::infinity();
 
-  PalmCache& pc = out.palm;
   for (int si = 0; si < kNumSolids; ++si) {
     const Outline& o = out.outlines[si];
     if (o.size < 3) continue;
-    if (si == kPalmSolid && out.palm_reused) {
+    SolidCache& pc = out.cache[si];
+    if (out.reused[si]) {
       for (size_t i = 0; i < pc.rows.size(); i += 2) {
         if (pc.rows[i + 1] <= pc.rows[i]) continue;
         const int r = pc.row_first + int(i / 2) - row0;
@@ -834,7 +841,7 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
     // They do not depend on row0 and row1: those bound every solid's rows.
     const int r0 = std::max(row0, int(std::ceil(o.y_min))) - row0;
     const int r1 = std::min(row1, int(std::floor(o.y_max))) - row0;
-    const bool record = si == kPalmSolid && out.palm_recording;
+    const bool record = out.recording[si];
     if (record) {
       pc.row_first = r0 + row0;
       pc.rows.assign(size_t(std::max(0, 2 * (r1 - r0 + 1))), 0);

@@ -1,7 +1,9 @@
-// Reusing the palm between evaluations that hold the global pose (PalmCache,
-// EdgeSumMemo) changes no result: projections and likelihoods computed on a
-// reused workspace equal those computed from scratch, bit for bit, whatever
-// the order of states, observations and likelihood models.
+// Reusing solids between evaluations that leave them where they were
+// (SolidCache, EdgeSumMemo: the palm while the global pose is held, the held
+// digits of the output polish) changes no result: projections and
+// likelihoods computed on a reused workspace equal those computed from
+// scratch, bit for bit, whatever the order of states, observations and
+// likelihood models.
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
@@ -61,6 +63,33 @@ std::vector<State> search_like_states(std::mt19937& rng, int groups, int per_gro
   return out;
 }
 
+// The output polish's digit blocks: groups that hold the global pose and
+// four digits and move the fifth (a different one each group), with now and
+// then a state that moves everything in between.
+std::vector<State> digit_block_states(std::mt19937& rng, int groups, int per_group) {
+  std::vector<State> out;
+  for (int gi = 0; gi < groups; ++gi) {
+    State base = random_global(rng);
+    random_fingers(base, rng);
+    const int digit = gi % kNumDigits;
+    for (int j = 0; j < per_group; ++j) {
+      State x = base;
+      if (j == per_group / 2) {
+        x = random_global(rng);
+        random_fingers(x, rng);
+      } else {
+        for (int i = 0; i < kDofsPerDigit; ++i) {
+          const int dof = kFingerOffset + kDofsPerDigit * digit + i;
+          x[size_t(dof)] =
+              std::uniform_real_distribution<double>(dof_lower()[dof], dof_upper()[dof])(rng);
+        }
+      }
+      out.push_back(x);
+    }
+  }
+  return out;
+}
+
 void expect_same_projection(const ProjectedHand& a, const ProjectedHand& b,
                             const std::string& tag) {
   for (int si = 0; si < kNumSolids; ++si) {
@@ -107,7 +136,7 @@ Observation random_observation(unsigned seed) {
 TEST(PalmReuse, ProjectionEqualsProjectionFromScratch) {
   const HandModel model;
   ProjectionConfig on_cfg, off_cfg;
-  off_cfg.reuse_palm = false;
+  off_cfg.reuse_solids = false;
   const Projector on(model, camera(), on_cfg), off(model, camera(), off_cfg);
   std::mt19937 rng(7);
   const std::vector<State> states = search_like_states(rng, 60, 12);
@@ -115,10 +144,10 @@ TEST(PalmReuse, ProjectionEqualsProjectionFromScratch) {
   int hits = 0;
   for (size_t i = 0; i < states.size(); ++i) {
     on.project(states[i].data(), reused);
-    hits += reused.palm_reused;
+    hits += reused.reused[kPalmSolid];
     ProjectedHand fresh;
     off.project(states[i].data(), fresh);
-    EXPECT_FALSE(fresh.palm_reused);
+    EXPECT_FALSE(fresh.any_reused);
     expect_same_projection(reused, fresh, "state " + std::to_string(i));
   }
   // Each group of 12: the palm is recorded at the second state in a row that
@@ -139,7 +168,7 @@ TEST(PalmReuse, AnotherProjectorDoesNotReuseThePalm) {
   ProjectedHand ws, fresh;
   a.project(x.data(), ws);
   b.project(x.data(), ws);  // same palm, other projector
-  EXPECT_FALSE(ws.palm_reused);
+  EXPECT_FALSE(ws.any_reused);
   b.project(x.data(), fresh);
   expect_same_projection(ws, fresh, "other projector");
 }
@@ -147,7 +176,7 @@ TEST(PalmReuse, AnotherProjectorDoesNotReuseThePalm) {
 TEST(PalmReuse, LikelihoodEqualsLikelihoodFromScratch) {
   const HandModel model;
   ProjectionConfig on_cfg, off_cfg;
-  off_cfg.reuse_palm = false;
+  off_cfg.reuse_solids = false;
   LikelihoodConfig gated, plain;
   plain.orientation_gating = false;
   plain.edge_inset_px = 0.5;
@@ -175,4 +204,58 @@ TEST(PalmReuse, LikelihoodEqualsLikelihoodFromScratch) {
     ++compared;
   }
   EXPECT_EQ(compared, 400);
+}
+
+TEST(SolidReuse, HeldDigitsAreReusedAndProjectAsFromScratch) {
+  const HandModel model;
+  ProjectionConfig on_cfg, off_cfg;
+  off_cfg.reuse_solids = false;
+  const Projector on(model, camera(), on_cfg), off(model, camera(), off_cfg);
+  std::mt19937 rng(17);
+  const std::vector<State> states = digit_block_states(rng, 25, 10);
+  ProjectedHand reused;
+  int palm_hits = 0, finger_hits = 0, moved_digit_hits = 0;
+  for (size_t i = 0; i < states.size(); ++i) {
+    on.project(states[i].data(), reused);
+    const int digit = int(i / 10) % kNumDigits;
+    palm_hits += reused.reused[kPalmSolid];
+    for (int d = 0; d < kNumDigits; ++d)
+      for (int b = 0; b < kBonesPerDigit; ++b)
+        (d == digit ? moved_digit_hits : finger_hits) += reused.reused[size_t(phalanx_solid(d, b))];
+    ProjectedHand fresh;
+    off.project(states[i].data(), fresh);
+    expect_same_projection(reused, fresh, "state " + std::to_string(i));
+  }
+  // Per group of 10 (as the palm test): recorded at the second state, reused
+  // from the third, the odd one out and the one after it start over: 5 of 10.
+  EXPECT_EQ(palm_hits, 25 * 5);
+  EXPECT_EQ(finger_hits, 25 * 5 * (kNumDigits - 1) * kBonesPerDigit);
+  EXPECT_EQ(moved_digit_hits, 0);
+}
+
+TEST(SolidReuse, LikelihoodOfDigitBlocksEqualsLikelihoodFromScratch) {
+  const HandModel model;
+  ProjectionConfig on_cfg, off_cfg;
+  off_cfg.reuse_solids = false;
+  LikelihoodConfig gated, plain;
+  plain.orientation_gating = false;
+  const Projector on(model, camera(), on_cfg), off(model, camera(), off_cfg);
+  const HandEvaluator on_gated(on, gated), on_plain(on, plain);
+  const HandEvaluator off_gated(off, gated), off_plain(off, plain);
+  const Observation obs[2] = {random_observation(3), random_observation(4)};
+  std::mt19937 rng(19);
+  const std::vector<State> states = digit_block_states(rng, 30, 12);
+  ProjectedHand reused, fresh;
+  std::uniform_int_distribution<int> coin(0, 5);
+  for (size_t i = 0; i < states.size(); ++i) {
+    const int pick = coin(rng) == 0 ? int(i % 4) : 0;  // now and then another pair
+    const Observation& o = obs[pick % 2];
+    const bool g = pick < 2;
+    const LikelihoodParts p = (g ? on_gated : on_plain).evaluate(o, states[i].data(), reused);
+    const LikelihoodParts q = (g ? off_gated : off_plain).evaluate(o, states[i].data(), fresh);
+    ASSERT_EQ(p.log_likelihood, q.log_likelihood) << "state " << i;
+    ASSERT_EQ(p.edge_log, q.edge_log) << "state " << i;
+    ASSERT_EQ(p.xor_px, q.xor_px) << "state " << i;
+    ASSERT_EQ(p.visible_samples, q.visible_samples) << "state " << i;
+  }
 }

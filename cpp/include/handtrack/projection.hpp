@@ -40,9 +40,11 @@ struct ProjectionConfig {
   // polygons. Same outlines (tests compare the two), only slower: for tests
   // and benchmarks. The palm slab always uses the general hull.
   bool general_hull = false;
-  // Reuse the palm between calls while the global pose is unchanged
-  // (PalmCache). Same results; off only to measure what it saves.
-  bool reuse_palm = true;
+  // Reuse a solid's outline, sample points and rows between calls while its
+  // geometry is unchanged (SolidCache): the palm while the global pose is
+  // held, the held digits of the output polish. Same results; off only to
+  // measure what it saves.
+  bool reuse_solids = true;
   void validate() const;
 };
 
@@ -70,17 +72,19 @@ struct OutlinePoint {
   int8_t cap = -1;  // the cap the outline edge lies on, -1 for a lateral edge
 };
 
-// What projection keeps of the palm between calls on one workspace. A finger
+// What projection keeps of one solid between calls on one workspace. A finger
 // search holds the global pose, so the palm's outline, sample points and
-// silhouette rows stay the same from one evaluation to the next; they are
-// recorded the second time in a row the palm's corners are the same, and
-// reused while they stay bitwise those (and the Projector the same). Only
-// the palm samples' occlusion is tested again.
-struct PalmCache {
+// silhouette rows stay the same from one evaluation to the next, and the
+// output polish's digit blocks move one digit and hold the other four. A
+// solid's are recorded the second time in a row its geometry is the same,
+// and reused while it stays bitwise that (and the Projector the same). Only
+// the samples' occlusion is tested again: other solids move.
+struct SolidCache {
   uint64_t projector_id = 0;  // Projector::id() it was computed by; 0: nothing cached
-  std::array<Eigen::Vector3d, 8> corners;
+  // The geometry: a frustum's a, b, ra, rb (8 values) or the slab's corners (24).
+  std::array<double, 24> key{};
   bool has_points = false, has_rows = false;
-  std::vector<OutlinePoint> points;  // the palm's edge samples
+  std::vector<OutlinePoint> points;  // the solid's edge samples
   std::vector<EdgeSample> samples;   // the same as stored (visibility aside)
   int row_first = 0;                 // image row of rows[0]
   std::vector<int> rows;             // [x_begin, x_end) per row; x_end <= x_begin: none
@@ -94,13 +98,14 @@ struct ProjectedHand {
   EdgeSamples samples;    // K samples, solid-major
   Silhouette silhouette;  // clipped to the image
   int num_visible = 0;
-  // The last project() reused the palm from `palm` (its samples are
-  // samples[0 : samples_per_solid()[kPalmSolid]], solid-major), or recorded
-  // it there (the second call in a row with the same palm).
-  bool palm_reused = false, palm_recording = false;
-  PalmCache palm;
-  // The palm samples' edge sums while the palm is reused (HandEvaluator).
-  EdgeSumMemo palm_edge_sums;
+  // Per solid, whether the last project() reused it from `cache` (its outline
+  // is the one already in `outlines`), or recorded it there (the second call
+  // in a row with the same solid); and whether any solid was either.
+  std::array<bool, kNumSolids> reused{}, recording{};
+  bool any_reused = false, any_recording = false;
+  std::array<SolidCache, kNumSolids> cache;
+  // The edge sums of the reused solids' samples (HandEvaluator), one per sample.
+  EdgeSumMemo edge_sums;
   // Scratch for the silhouette: per row, each solid's interval and extents.
   std::vector<int> row_intervals, row_count;
   std::vector<double> row_lo, row_hi;

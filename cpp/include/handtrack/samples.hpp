@@ -27,8 +27,8 @@ inline uint64_t new_instance_id() {
 
 // The edge term's Σ_m C exp(...) (p_k - 1, Sec. 5) of the first sums.size()
 // samples, remembered between evaluations whose samples there are the same
-// (the palm's while it is reused, PalmCache); NaN: not computed yet. Valid
-// for one observation and one likelihood model (their id()s).
+// (those of the solids projection reuses, SolidCache); NaN: not computed yet.
+// Valid for one observation and one likelihood model (their id()s).
 struct EdgeSumMemo {
   uint64_t observation = 0, model = 0;
   std::vector<double> sums;
