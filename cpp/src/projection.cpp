@@ -710,12 +710,12 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
         out.samples[k] = EdgeSample{0, 0, 0, 0, 0, int16_t(si), false};
       continue;
     }
-    SolidCache& pc = out.cache[si];
+    SolidCache& sc = out.cache[si];
     const bool reused = out.reused[si];
     const bool record = out.recording[si];
     if (record) {
-      pc.points.resize(size_t(n));
-      pc.samples.resize(size_t(n));
+      sc.points.resize(size_t(n));
+      sc.samples.resize(size_t(n));
     }
     const double step = o.perimeter_px / n;
     int edge = 0;
@@ -736,8 +736,8 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
       OutlinePoint pt;
       EdgeSample& es = out.samples[k];
       if (reused) {
-        pt = pc.points[size_t(j)];
-        es = pc.samples[size_t(j)];
+        pt = sc.points[size_t(j)];
+        es = sc.samples[size_t(j)];
       } else {
         const double s = (j + 0.5) * step;
         if (s > edge_start + edge_len && edge < o.size - 1) {
@@ -759,8 +759,8 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
         es.depth_mm = float(pt.depth_mm);
         es.solid = int16_t(si);
         if (record) {
-          pc.points[size_t(j)] = pt;
-          pc.samples[size_t(j)] = es;
+          sc.points[size_t(j)] = pt;
+          sc.samples[size_t(j)] = es;
         }
       }
       const Eigen::Vector2d& p = pt.px;
@@ -789,7 +789,7 @@ void Projector::compute_edge_samples(ProjectedHand& out) const {
       es.visible = !hidden;
       visible += !hidden;
     }
-    if (record) pc.has_points = true;
+    if (record) sc.has_points = true;
   }
   out.num_visible = visible;
 }
@@ -826,14 +826,14 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
   for (int si = 0; si < kNumSolids; ++si) {
     const Outline& o = out.outlines[si];
     if (o.size < 3) continue;
-    SolidCache& pc = out.cache[si];
+    SolidCache& sc = out.cache[si];
     if (out.reused[si]) {
-      for (size_t i = 0; i < pc.rows.size(); i += 2) {
-        if (pc.rows[i + 1] <= pc.rows[i]) continue;
-        const int r = pc.row_first + int(i / 2) - row0;
+      for (size_t i = 0; i < sc.rows.size(); i += 2) {
+        if (sc.rows[i + 1] <= sc.rows[i]) continue;
+        const int r = sc.row_first + int(i / 2) - row0;
         int* slot = iv + 2 * (size_t(r) * kNumSolids + count[r]++);
-        slot[0] = pc.rows[i];
-        slot[1] = pc.rows[i + 1];
+        slot[0] = sc.rows[i];
+        slot[1] = sc.rows[i + 1];
       }
       continue;
     }
@@ -843,9 +843,9 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
     const int r1 = std::min(row1, int(std::floor(o.y_max))) - row0;
     const bool record = out.recording[si];
     if (record) {
-      pc.row_first = r0 + row0;
-      pc.rows.assign(size_t(std::max(0, 2 * (r1 - r0 + 1))), 0);
-      pc.has_rows = true;
+      sc.row_first = r0 + row0;
+      sc.rows.assign(size_t(std::max(0, 2 * (r1 - r0 + 1))), 0);
+      sc.has_rows = true;
     }
     if (r0 > r1) continue;
     const double y_first = r0 + row0, y_last = r1 + row0;
@@ -885,8 +885,8 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       const int xe = std::min(W, floor_int(std::clamp(hi[r], -1.0, double(W))) + 1);
       if (xe <= xb) continue;
       if (record) {
-        pc.rows[size_t(2 * (r - r0))] = xb;
-        pc.rows[size_t(2 * (r - r0) + 1)] = xe;
+        sc.rows[size_t(2 * (r - r0))] = xb;
+        sc.rows[size_t(2 * (r - r0) + 1)] = xe;
       }
       int* slot = iv + 2 * (size_t(r) * kNumSolids + count[r]++);
       slot[0] = xb;
