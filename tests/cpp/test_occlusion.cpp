@@ -6,7 +6,6 @@
 // the solid's own intersection code, not the projector's hoisted copy).
 #include <gtest/gtest.h>
 
-#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -14,26 +13,18 @@
 #include "handtrack/hand_model.hpp"
 #include "handtrack/projection.hpp"
 #include "handtrack/state.hpp"
+#include "random_states.hpp"
 
 using namespace handtrack;
 
 namespace {
 
-using State = std::array<double, kStateDim>;
+using test_states::State;
 
 // A hand in view, in any orientation, with random in-limit fingers.
 State random_state(std::mt19937& rng) {
-  State x{};
-  std::normal_distribution<double> g(0, 1);
-  Eigen::Quaterniond q(g(rng), g(rng), g(rng), g(rng));
-  q.normalize();
-  const Eigen::Vector3d r = axis_angle_from_rotation(q.toRotationMatrix());
-  for (int i = 0; i < 3; ++i) x[size_t(i)] = r[i];
-  x[3] = 20 * g(rng);
-  x[4] = 20 * g(rng);
-  x[5] = std::uniform_real_distribution<double>(250, 450)(rng);
-  for (int i = kFingerOffset; i < kStateDim; ++i)
-    x[size_t(i)] = std::uniform_real_distribution<double>(dof_lower()[i], dof_upper()[i])(rng);
+  State x = test_states::random_global(rng, 250, 450);
+  test_states::random_fingers(x, rng);
   return x;
 }
 

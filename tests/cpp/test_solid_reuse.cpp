@@ -17,34 +17,17 @@
 #include "handtrack/image_cues.hpp"
 #include "handtrack/projection.hpp"
 #include "handtrack/state.hpp"
+#include "random_states.hpp"
 
 using namespace handtrack;
 
 namespace {
 
-using State = std::array<double, kStateDim>;
+using test_states::random_fingers;
+using test_states::random_global;
+using test_states::State;
 
 Camera camera() { return Camera(320, 240, 300, 300, 159.5, 119.5); }
-
-// A hand in view: rotation uniform on SO(3), the wrist 300..500 mm away near
-// the optical axis.
-State random_global(std::mt19937& rng) {
-  State x{};
-  std::normal_distribution<double> g(0, 1);
-  Eigen::Quaterniond q(g(rng), g(rng), g(rng), g(rng));
-  q.normalize();
-  const Eigen::Vector3d r = axis_angle_from_rotation(q.toRotationMatrix());
-  for (int i = 0; i < 3; ++i) x[i] = r[i];
-  x[3] = 20 * g(rng);
-  x[4] = 20 * g(rng);
-  x[5] = std::uniform_real_distribution<double>(300, 500)(rng);
-  return x;
-}
-
-void random_fingers(State& x, std::mt19937& rng) {
-  for (int i = kFingerOffset; i < kStateDim; ++i)
-    x[i] = std::uniform_real_distribution<double>(dof_lower()[i], dof_upper()[i])(rng);
-}
 
 // Finger searches: groups of states that share a global pose, with now and
 // then a state of another pose in between (a miss that must not leave the
@@ -131,6 +114,35 @@ Observation random_observation(unsigned seed) {
   return Observation::from_maps(e, f, o);
 }
 
+// Evaluates `states` on a reusing and on a from-scratch workspace and
+// requires the same likelihood parts, bit for bit. Two models and two
+// observations share the workspaces, in turn: mostly the first pair, as a
+// search, and at one state in `one_in` another pair, so remembered edge
+// sums must belong to one (observation, model) pair only.
+void expect_same_likelihoods(const std::vector<State>& states, const LikelihoodConfig& gated,
+                             const LikelihoodConfig& plain, const Observation (&obs)[2],
+                             std::mt19937& rng, int one_in) {
+  const HandModel model;
+  ProjectionConfig on_cfg, off_cfg;
+  off_cfg.reuse_solids = false;
+  const Projector on(model, camera(), on_cfg), off(model, camera(), off_cfg);
+  const HandEvaluator on_gated(on, gated), on_plain(on, plain);
+  const HandEvaluator off_gated(off, gated), off_plain(off, plain);
+  ProjectedHand reused, fresh;
+  std::uniform_int_distribution<int> coin(0, one_in - 1);
+  for (size_t i = 0; i < states.size(); ++i) {
+    const int pick = coin(rng) == 0 ? int(i % 4) : 0;
+    const Observation& o = obs[pick % 2];
+    const bool g = pick < 2;
+    const LikelihoodParts p = (g ? on_gated : on_plain).evaluate(o, states[i].data(), reused);
+    const LikelihoodParts q = (g ? off_gated : off_plain).evaluate(o, states[i].data(), fresh);
+    ASSERT_EQ(p.log_likelihood, q.log_likelihood) << "state " << i;
+    ASSERT_EQ(p.edge_log, q.edge_log) << "state " << i;
+    ASSERT_EQ(p.xor_px, q.xor_px) << "state " << i;
+    ASSERT_EQ(p.visible_samples, q.visible_samples) << "state " << i;
+  }
+}
+
 }  // namespace
 
 TEST(PalmReuse, ProjectionEqualsProjectionFromScratch) {
@@ -174,36 +186,14 @@ TEST(PalmReuse, AnotherProjectorDoesNotReuseThePalm) {
 }
 
 TEST(PalmReuse, LikelihoodEqualsLikelihoodFromScratch) {
-  const HandModel model;
-  ProjectionConfig on_cfg, off_cfg;
-  off_cfg.reuse_solids = false;
   LikelihoodConfig gated, plain;
   plain.orientation_gating = false;
   plain.edge_inset_px = 0.5;
-  const Projector on(model, camera(), on_cfg), off(model, camera(), off_cfg);
-  // Two models and two observations share one workspace, in turn: the palm's
-  // remembered edge sums belong to one (observation, model) pair only.
-  const HandEvaluator on_gated(on, gated), on_plain(on, plain);
-  const HandEvaluator off_gated(off, gated), off_plain(off, plain);
   const Observation obs[2] = {random_observation(1), random_observation(2)};
   std::mt19937 rng(11);
   const std::vector<State> states = search_like_states(rng, 40, 10);
-  ProjectedHand reused, fresh;
-  std::uniform_int_distribution<int> coin(0, 3);
-  int compared = 0;
-  for (size_t i = 0; i < states.size(); ++i) {
-    const int pick = coin(rng) == 0 ? int(i % 4) : 0;  // mostly the same pair, as a search
-    const Observation& o = obs[pick % 2];
-    const bool g = pick < 2;
-    const LikelihoodParts p = (g ? on_gated : on_plain).evaluate(o, states[i].data(), reused);
-    const LikelihoodParts q = (g ? off_gated : off_plain).evaluate(o, states[i].data(), fresh);
-    ASSERT_EQ(p.log_likelihood, q.log_likelihood) << "state " << i;
-    ASSERT_EQ(p.edge_log, q.edge_log) << "state " << i;
-    ASSERT_EQ(p.xor_px, q.xor_px) << "state " << i;
-    ASSERT_EQ(p.visible_samples, q.visible_samples) << "state " << i;
-    ++compared;
-  }
-  EXPECT_EQ(compared, 400);
+  ASSERT_EQ(states.size(), 400u);
+  expect_same_likelihoods(states, gated, plain, obs, rng, 4);
 }
 
 TEST(SolidReuse, HeldDigitsAreReusedAndProjectAsFromScratch) {
@@ -234,28 +224,11 @@ TEST(SolidReuse, HeldDigitsAreReusedAndProjectAsFromScratch) {
 }
 
 TEST(SolidReuse, LikelihoodOfDigitBlocksEqualsLikelihoodFromScratch) {
-  const HandModel model;
-  ProjectionConfig on_cfg, off_cfg;
-  off_cfg.reuse_solids = false;
   LikelihoodConfig gated, plain;
   plain.orientation_gating = false;
-  const Projector on(model, camera(), on_cfg), off(model, camera(), off_cfg);
-  const HandEvaluator on_gated(on, gated), on_plain(on, plain);
-  const HandEvaluator off_gated(off, gated), off_plain(off, plain);
   const Observation obs[2] = {random_observation(3), random_observation(4)};
   std::mt19937 rng(19);
   const std::vector<State> states = digit_block_states(rng, 30, 12);
-  ProjectedHand reused, fresh;
-  std::uniform_int_distribution<int> coin(0, 5);
-  for (size_t i = 0; i < states.size(); ++i) {
-    const int pick = coin(rng) == 0 ? int(i % 4) : 0;  // now and then another pair
-    const Observation& o = obs[pick % 2];
-    const bool g = pick < 2;
-    const LikelihoodParts p = (g ? on_gated : on_plain).evaluate(o, states[i].data(), reused);
-    const LikelihoodParts q = (g ? off_gated : off_plain).evaluate(o, states[i].data(), fresh);
-    ASSERT_EQ(p.log_likelihood, q.log_likelihood) << "state " << i;
-    ASSERT_EQ(p.edge_log, q.edge_log) << "state " << i;
-    ASSERT_EQ(p.xor_px, q.xor_px) << "state " << i;
-    ASSERT_EQ(p.visible_samples, q.visible_samples) << "state " << i;
-  }
+  ASSERT_EQ(states.size(), 360u);
+  expect_same_likelihoods(states, gated, plain, obs, rng, 6);
 }
