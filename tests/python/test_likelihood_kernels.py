@@ -190,15 +190,31 @@ def test_edge_term_on_constructed_cases():
     assert total == pytest.approx(ref.sum(), rel=1e-9)
 
 
+def check_edge_terms_against_numpy(rng, shape, density, pad, cfg, k, beyond_px):
+    """Random edges and orientations of `density`, k random samples reaching beyond_px
+    past the image, 90 % visible: the kernels' log p_k and their sum equal ref_log_pk.
+    Returns the reference log p_k."""
+    h, w = shape
+    edges = (rng.random((h, w)) < density).astype(np.uint8)
+    theta = rng.uniform(-np.pi, np.pi, (h, w)).astype(np.float32)
+    obs = _core.Observation.from_maps(edges, np.zeros_like(edges), theta, pad_px=pad)
+    points = rng.uniform([-beyond_px, -beyond_px], [w + beyond_px, h + beyond_px], (k, 2))
+    normals = unit(rng.uniform(0, 2 * np.pi, k))
+    visible = rng.random(k) < 0.9
+    ref, margin = ref_log_pk(edges, theta, points, normals, visible, cfg)
+    # Gating compares float32 cosines with a float64 reference: keep clear of the boundary.
+    assert margin > 1e-5
+    got = _core.edge_log_terms(obs, points, normals, visible, cfg)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+    total = _core.edge_log_likelihood(obs, points, normals, visible, cfg)
+    assert total == pytest.approx(ref.sum(), rel=1e-9)
+    return ref
+
+
 @pytest.mark.parametrize("gating", [False, True])
 @pytest.mark.parametrize("pad", [0, 4, 32])
 @pytest.mark.parametrize("inset", [0.0, 0.75, -2.5])
 def test_edge_term_equals_numpy_on_random_cases(gating, pad, inset):
-    rng = np.random.default_rng(100 + pad + gating)
-    h, w = 24, 31
-    edges = (rng.random((h, w)) < 0.2).astype(np.uint8)
-    theta = rng.uniform(-np.pi, np.pi, (h, w)).astype(np.float32)
-    obs = _core.Observation.from_maps(edges, np.zeros_like(edges), theta, pad_px=pad)
     cfg = _core.LikelihoodConfig(
         sigma_e_px=1.5,
         q=0.2,
@@ -208,18 +224,9 @@ def test_edge_term_equals_numpy_on_random_cases(gating, pad, inset):
         orientation_tolerance_rad=0.4,
         edge_inset_px=inset,
     )
-    k = 200
-    points = rng.uniform([-8, -8], [w + 8, h + 8], (k, 2))
-    normals = unit(rng.uniform(0, 2 * np.pi, k))
-    visible = rng.random(k) < 0.9
-    ref, margin = ref_log_pk(edges, theta, points, normals, visible, cfg)
-    # Gating compares float32 cosines with a float64 reference: keep clear of the boundary.
-    assert margin > 1e-5
-    got = _core.edge_log_terms(obs, points, normals, visible, cfg)
-    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+    rng = np.random.default_rng(100 + pad + gating)
+    ref = check_edge_terms_against_numpy(rng, (24, 31), 0.2, pad, cfg, k=200, beyond_px=8)
     assert np.count_nonzero(ref) > (20 if gating else 60)  # not vacuous
-    total = _core.edge_log_likelihood(obs, points, normals, visible, cfg)
-    assert total == pytest.approx(ref.sum(), rel=1e-9)
 
 
 @pytest.mark.parametrize("gating", [False, True])
@@ -228,11 +235,6 @@ def test_edge_term_equals_numpy_at_every_window_size(search_px, gating):
     """Windows up to 16 px run a kernel compiled for their size, larger ones a loop over
     W (in 64-step blocks past W = 31); all must give the formula. The points reach
     beyond the padded map, so every size also runs the bounds-checked path."""
-    rng = np.random.default_rng(7 + search_px)
-    h, w = 40, 53
-    edges = (rng.random((h, w)) < 0.15).astype(np.uint8)
-    theta = rng.uniform(-np.pi, np.pi, (h, w)).astype(np.float32)
-    obs = _core.Observation.from_maps(edges, np.zeros_like(edges), theta, pad_px=4)
     cfg = _core.LikelihoodConfig(
         sigma_e_px=max(1.0, search_px / 3),
         search_px=search_px,
@@ -240,17 +242,9 @@ def test_edge_term_equals_numpy_at_every_window_size(search_px, gating):
         orientation_tolerance_rad=0.4,
         edge_inset_px=min(0.5, search_px),
     )
-    k = 600
-    points = rng.uniform([-6, -6], [w + 6, h + 6], (k, 2))
-    normals = unit(rng.uniform(0, 2 * np.pi, k))
-    visible = rng.random(k) < 0.9
-    ref, margin = ref_log_pk(edges, theta, points, normals, visible, cfg)
-    assert margin > 1e-5
-    got = _core.edge_log_terms(obs, points, normals, visible, cfg)
-    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+    rng = np.random.default_rng(7 + search_px)
+    ref = check_edge_terms_against_numpy(rng, (40, 53), 0.15, 4, cfg, k=600, beyond_px=6)
     assert np.count_nonzero(ref) > 10  # not vacuous
-    total = _core.edge_log_likelihood(obs, points, normals, visible, cfg)
-    assert total == pytest.approx(ref.sum(), rel=1e-9)
 
 
 def test_edge_inset_moves_the_expected_edge_inside_the_outline():
