@@ -19,7 +19,7 @@ LikelihoodParts HandEvaluator::evaluate(const Observation& obs, const double* st
                                         ProjectedHand& ws) const {
   projector_.project(state, ws);
   EdgeSumMemo* memo = nullptr;
-  if ((ws.any_reused || ws.any_recording) && obs.id != 0) {
+  if ((ws.any_reused() || ws.any_recording()) && obs.id != 0) {
     // A reused solid's samples are the same as at the last call, so are their
     // edge sums on the same observation and model; every other solid's are
     // forgotten (NaN), computed, and remembered for the next call.

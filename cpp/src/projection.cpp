@@ -581,7 +581,6 @@ void Projector::compute_outlines(ProjectedHand& out) const {
     h.depth[i] = p.z();
     h.cap[i] = cap;
   };
-  out.any_reused = out.any_recording = false;
   for (int si = 0; si < kNumSolids; ++si) {
     const Solid& s = out.pose.solids[si];
     Outline& o = out.outlines[si];
@@ -600,13 +599,13 @@ void Projector::compute_outlines(ProjectedHand& out) const {
       SolidCache& sc = out.cache[si];
       if (sc.projector_id == id_ && std::memcmp(sc.key.data(), key.data(), sizeof key) == 0) {
         if (sc.has_points && sc.has_rows) {
-          out.reused[si] = out.any_reused = true;  // outlines[si] is still this solid's
+          out.reused[si] = true;  // outlines[si] is still this solid's
           continue;
         }
         // The second call in a row with this solid: record it this time. Not
         // the first: where a solid moves at every call nothing repeats, and
         // recording would only cost.
-        out.recording[si] = out.any_recording = true;
+        out.recording[si] = true;
       } else {
         sc.projector_id = id_;
         sc.key = key;

@@ -159,7 +159,7 @@ TEST(PalmReuse, ProjectionEqualsProjectionFromScratch) {
     hits += reused.reused[kPalmSolid];
     ProjectedHand fresh;
     off.project(states[i].data(), fresh);
-    EXPECT_FALSE(fresh.any_reused);
+    EXPECT_FALSE(fresh.any_reused());
     expect_same_projection(reused, fresh, "state " + std::to_string(i));
   }
   // Each group of 12: the palm is recorded at the second state in a row that
@@ -180,7 +180,7 @@ TEST(PalmReuse, AnotherProjectorDoesNotReuseThePalm) {
   ProjectedHand ws, fresh;
   a.project(x.data(), ws);
   b.project(x.data(), ws);  // same palm, other projector
-  EXPECT_FALSE(ws.any_reused);
+  EXPECT_FALSE(ws.any_reused());
   b.project(x.data(), fresh);
   expect_same_projection(ws, fresh, "other projector");
 }

@@ -13,6 +13,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <vector>
@@ -100,9 +101,12 @@ struct ProjectedHand {
   int num_visible = 0;
   // Per solid, whether the last project() reused it from `cache` (its outline
   // is the one already in `outlines`), or recorded it there (the second call
-  // in a row with the same solid); and whether any solid was either.
+  // in a row with the same solid).
   std::array<bool, kNumSolids> reused{}, recording{};
-  bool any_reused = false, any_recording = false;
+  bool any_reused() const { return std::find(reused.begin(), reused.end(), true) != reused.end(); }
+  bool any_recording() const {
+    return std::find(recording.begin(), recording.end(), true) != recording.end();
+  }
   std::array<SolidCache, kNumSolids> cache;
   // The edge sums of the reused solids' samples (HandEvaluator), one per sample.
   EdgeSumMemo edge_sums;
