@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import time
 from pathlib import Path
 
@@ -47,11 +49,26 @@ CLUTTER_SEEDS = [3, 6, 9, 35, 53, 68, 89, 97]
 
 def rendered_sequence(out: Path, name: str, frames: int, seed: int) -> Path:
     """out/sequences/NAME_FRAMES[_sSEED], rendered on first use. Seed 0 keeps the folder
-    name of single-seed runs, so their renderings are reused."""
+    name of single-seed runs, so their renderings are reused.
+
+    Rendered into a folder of this process's own and renamed into place: two benchmark
+    runs sharing the folder used to render the same sequence at once, and the second
+    deleted the frames the first was reading (a track of garbage, measured as lost)."""
     suffix = "" if seed == 0 else f"_s{seed}"
     seq = out / "sequences" / f"{name}_{frames}{suffix}"
+    if (seq / "gt.json").exists():  # gt.json is written last: the folder is complete
+        return seq
+    tmp = seq.with_name(f".{seq.name}.{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    make_sequence(name, tmp, n_frames=frames, seed=seed)
     if not (seq / "gt.json").exists():
-        make_sequence(name, seq, n_frames=frames, seed=seed)
+        shutil.rmtree(seq, ignore_errors=True)  # what an interrupted render left
+        try:
+            os.rename(tmp, seq)
+        except OSError:  # another run renamed its rendering there first
+            if not (seq / "gt.json").exists():
+                raise
+    shutil.rmtree(tmp, ignore_errors=True)
     return seq
 
 

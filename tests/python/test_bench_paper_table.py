@@ -84,3 +84,82 @@ def test_clutter_set_names_the_clutter_heavy_renderings(tmp_path):
     assert figures["seeds"] == [3, 6, 9, 35, 53, 68, 89, 97]
     rendered = sorted(p.name for p in (tmp_path / "t" / "sequences").iterdir())
     assert rendered == sorted(f"paper_2_s{s}" for s in figures["seeds"])
+
+
+def test_concurrent_runs_do_not_render_over_each_others_frames(tmp_path):
+    """Two runs sharing --out used to render the same sequence at once, and the second
+    deleted the frames the first was reading. Now each renders into a folder of its own
+    and renames it into place: four processes asking at once all get a complete
+    rendering, equal to one made alone, and leave no scratch folder behind. (The old
+    code failed this in about one run of three: the race needs the timing; the next
+    test checks the mechanism itself.)"""
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); from pathlib import Path;"
+        "from paper_table import rendered_sequence;"
+        "import cv2, hashlib; seq = rendered_sequence(Path(sys.argv[2]), 'paper', 12, 5);"
+        "frames = sorted((seq / 'frames').iterdir()); h = hashlib.sha256();"
+        "[h.update(cv2.imread(str(f)).tobytes()) for f in frames];"
+        "print(len(frames), h.hexdigest())"
+    )
+    shared = tmp_path / "shared"
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(REPO / "bench"), str(shared)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(4)
+    ]
+    seen = []
+    for p in procs:
+        out, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err[-2000:]  # e.g. a frame deleted under cv2.imread
+        seen.append(out.strip())
+    alone = tmp_path / "alone"
+    ref_out = subprocess.run(
+        [sys.executable, "-c", code, str(REPO / "bench"), str(alone)],
+        check=True,
+        timeout=600,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
+    assert ref_out.startswith("12 ") and seen == [ref_out] * 4, (seen, ref_out)
+    seq, ref = shared / "sequences" / "paper_12_s5", alone / "sequences" / "paper_12_s5"
+    assert sorted(p.name for p in (shared / "sequences").iterdir()) == ["paper_12_s5"]
+    for f in sorted((ref / "frames").iterdir()):
+        assert (seq / "frames" / f.name).read_bytes() == f.read_bytes(), f.name
+    assert (seq / "gt.json").read_text() == (ref / "gt.json").read_text()
+    # An interrupted render (no gt.json) is replaced, a complete one reused untouched.
+    (seq / "gt.json").unlink()
+    (seq / "frames" / "frame_0000.png").write_bytes(b"not a png")
+    subprocess.run([sys.executable, "-c", code, str(REPO / "bench"), str(shared)], check=True)
+    assert (seq / "frames" / "frame_0000.png").read_bytes() == (
+        ref / "frames" / "frame_0000.png"
+    ).read_bytes()
+    stamp = (seq / "gt.json").stat().st_mtime_ns
+    subprocess.run([sys.executable, "-c", code, str(REPO / "bench"), str(shared)], check=True)
+    assert (seq / "gt.json").stat().st_mtime_ns == stamp
+
+
+def test_a_sequence_is_never_rendered_where_a_run_may_read_it(tmp_path, monkeypatch):
+    """The mechanism behind the test above, without its timing: make_sequence writes
+    into a scratch folder, and the sequence's own folder only ever appears complete."""
+    sys.path.insert(0, str(REPO / "bench"))
+    try:
+        import paper_table
+    finally:
+        sys.path.remove(str(REPO / "bench"))
+    real, seen = paper_table.make_sequence, []
+    final = tmp_path / "sequences" / "paper_4_s2"
+
+    def spy(name, out_dir, **kw):
+        assert not final.exists()  # nothing to read before the rename
+        seen.append(Path(out_dir))
+        return real(name, out_dir, **kw)
+
+    monkeypatch.setattr(paper_table, "make_sequence", spy)
+    seq = paper_table.rendered_sequence(tmp_path, "paper", 4, 2)
+    assert seq == final and len(seen) == 1 and seen[0] != final
+    assert seen[0].parent == final.parent and not seen[0].exists()
+    assert (seq / "gt.json").exists() and len(list((seq / "frames").iterdir())) == 4
