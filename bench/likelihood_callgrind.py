@@ -18,6 +18,16 @@ M points).
 monotone-chain outline for frustums) for a before/after in the same tree.
 --hold-global perturbs the fingers only (a finger search's states);
 --no-reuse-solids turns ProjectionConfig.reuse_solids off (what reusing saves).
+--flann-between evaluates the states one at a time with an exact nearest-sample query
+of the glove set (../shared/data) between them, at the kind of point NM^d asks about
+(a sample moved 0.3 of the way past another): what the finger stage does. With the
+cache simulation it shows what the queries do to the evaluations' caches:
+
+    valgrind --tool=callgrind --cache-sim=yes --D1=32768,8,64 --LL=524288,8,64 \\
+        --toggle-collect='*HandEvaluator::evaluate*' .venv/bin/python \\
+        bench/likelihood_callgrind.py --cache /tmp/scene.npz --states 300 --hold-global \\
+        --one-at-a-time | --flann-between    # LL misses / 300: L2 (512 KiB, Zen 3) misses
+                                             # per evaluation, without / with the queries
 """
 
 from __future__ import annotations
@@ -45,6 +55,8 @@ def main() -> None:
     parser.add_argument("--general-hull", action="store_true")
     parser.add_argument("--hold-global", action="store_true", help="perturb the fingers only")
     parser.add_argument("--no-reuse-solids", action="store_true")
+    parser.add_argument("--flann-between", action="store_true", help="a kd-tree query between")
+    parser.add_argument("--one-at-a-time", action="store_true", help="as --flann-between, no query")
     parser.add_argument("--circle-points", type=int, default=16, help="points per cap circle")
     parser.add_argument(
         "--circle-tolerance",
@@ -76,7 +88,22 @@ def main() -> None:
     if args.hold_global:
         states[:, :6] = x[:6]
     ev = _core.HandEvaluator(proj, ht.LikelihoodConfig())
-    ll = ev.log_likelihood(obs, states, num_threads=1)
+    if args.flann_between or args.one_at_a_time:
+        from handtrack.config import TrackerConfig
+        from handtrack.pipeline import load_feasible_space
+
+        psi = load_feasible_space(TrackerConfig(), seed=0)
+        samples = np.asarray(psi.samples)
+        rng = np.random.default_rng(2)
+        i, j = rng.integers(0, len(samples), (2, len(states)))
+        queries = samples[i] + 0.3 * (samples[i] - samples[j])
+        ll = np.empty(len(states))
+        for k in range(len(states)):
+            ll[k] = ev.log_likelihood(obs, states[k : k + 1], num_threads=1)[0]
+            if args.flann_between:
+                psi.knn(queries[k : k + 1], 1)
+    else:
+        ll = ev.log_likelihood(obs, states, num_threads=1)
     print(f"{len(states)} evaluations, mean log-likelihood {ll.mean():.6f}")
 
 

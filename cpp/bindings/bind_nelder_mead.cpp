@@ -86,6 +86,8 @@ void bind_nelder_mead(py::module_& m) {
       .def_readonly("converged", &NelderMeadResult::converged, "Eq. 3 met before max_iter")
       .def_readonly("reseeds", &NelderMeadResult::reseeds,
                     "NM^d: degenerate (coinciding) vertices re-seeded")
+      .def_readonly("shrinks", &NelderMeadResult::shrinks,
+                    "shrink steps (each evaluates n vertices, less NM^d's cached ones)")
       .def_readonly("cached", &NelderMeadResult::cached,
                     "NM^d over Psi alone: vertices whose f was known from an earlier visit "
                     "to the same sample (not counted in nfev)")

@@ -183,7 +183,7 @@ void bind_tracker(py::module_& m) {
         RowMatrixXd state(mm, kStateDim), best(mm, kStateDim);
         Eigen::VectorXd ll(mm), bf(mm);
         py::array_t<bool> conv(mm);
-        py::array_t<int64_t> nit(mm), nfev(mm);
+        py::array_t<int64_t> nit(mm), nfev(mm), shrinks_d(mm), shrinks_c(mm);
         for (py::ssize_t i = 0; i < mm; ++i) {
           state.row(i) = r[size_t(i)].state.transpose();
           best.row(i) = r[size_t(i)].best_state.transpose();
@@ -192,6 +192,8 @@ void bind_tracker(py::module_& m) {
           conv.mutable_at(i) = r[size_t(i)].converged;
           nit.mutable_at(i) = r[size_t(i)].nit;
           nfev.mutable_at(i) = r[size_t(i)].nfev;
+          shrinks_d.mutable_at(i) = r[size_t(i)].shrinks_discrete;
+          shrinks_c.mutable_at(i) = r[size_t(i)].shrinks_continuous;
         }
         py::dict d;
         d["state"] = state;
@@ -201,6 +203,8 @@ void bind_tracker(py::module_& m) {
         d["converged"] = conv;
         d["nit"] = nit;
         d["nfev"] = nfev;
+        d["shrinks_discrete"] = shrinks_d;
+        d["shrinks_continuous"] = shrinks_c;
         return d;
       },
       py::arg("evaluator"), py::arg("observation"), py::arg("fixed_states"), py::arg("simplices"),
@@ -218,7 +222,8 @@ hidden: how hidden edge samples score ('drop' as the paper, 'constant' = hidden_
 each, 'mean' = the mean of the visible ones; see tracker.hpp);
 prior_sigma: None or (26,) temporal prior std around each start (<= 0: none).
 Returns a dict: state (M, 26) Eq. 4 centroids, best_state, log_likelihood (M,)
-at the centroid, best_objective, converged (Eq. 3), nit, nfev.)doc");
+at the centroid, best_objective, converged (Eq. 3), nit, nfev, shrinks_discrete (NM^d),
+shrinks_continuous (NM^c).)doc");
 }
 
 }  // namespace handtrack::bindings

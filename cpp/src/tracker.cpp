@@ -134,6 +134,7 @@ std::vector<StageResult> run_stage(const HandEvaluator& evaluator, const Observa
           StageResult& s = out[i];
           s.nit = t.nit();
           s.nfev = t.nfev();
+          s.shrinks_discrete = t.discrete.shrinks;
           r = std::move(t.continuous);
         } else {
           r = nelder_mead(f, simplices[i], options.continuous);
@@ -142,6 +143,7 @@ std::vector<StageResult> run_stage(const HandEvaluator& evaluator, const Observa
           out[i].nfev = r.nfev;
         }
         StageResult& s = out[i];
+        s.shrinks_continuous = r.shrinks;
         s.converged = converged;
         s.best_objective = r.fun;
         s.best_state = f.expand(r.x);

@@ -187,3 +187,69 @@ def test_bad_input():
         handtrack.nelder_mead_batch("sphere", s0)
     with pytest.raises(ValueError, match="steps"):
         handtrack.make_initial_simplex(np.zeros(2), np.zeros(2))
+
+
+def _nelder_mead_shrinks(fun, s0, k, adaptive):
+    """scipy's Nelder-Mead loop written out in numpy, counting its shrink steps (scipy
+    does not report them); the final simplex is checked against scipy's below."""
+    n = s0.shape[1]
+    rho, chi, psi, sigma = (
+        (1, 1 + 2 / n, 0.75 - 1 / (2 * n), 1 - 1 / n) if adaptive else (1, 2, 0.5, 0.5)
+    )
+    sim = s0.copy()
+    fsim = np.array([fun(x) for x in sim])
+    order = np.argsort(fsim, kind="stable")
+    sim, fsim = sim[order], fsim[order]
+    shrinks = 0
+    for _ in range(k):
+        xbar = np.add.reduce(sim[:-1], 0) / n
+        xr = (1 + rho) * xbar - rho * sim[-1]
+        fxr = fun(xr)
+        shrink = False
+        if fxr < fsim[0]:
+            xe = (1 + rho * chi) * xbar - rho * chi * sim[-1]
+            fxe = fun(xe)
+            sim[-1], fsim[-1] = (xe, fxe) if fxe < fxr else (xr, fxr)
+        elif fxr < fsim[-2]:
+            sim[-1], fsim[-1] = xr, fxr
+        elif fxr < fsim[-1]:
+            xc = (1 + psi * rho) * xbar - psi * rho * sim[-1]
+            fxc = fun(xc)
+            if fxc <= fxr:
+                sim[-1], fsim[-1] = xc, fxc
+            else:
+                shrink = True
+        else:
+            xcc = (1 - psi) * xbar + psi * sim[-1]
+            fxcc = fun(xcc)
+            if fxcc < fsim[-1]:
+                sim[-1], fsim[-1] = xcc, fxcc
+            else:
+                shrink = True
+        if shrink:
+            shrinks += 1
+            for j in range(1, n + 1):
+                sim[j] = sim[0] + sigma * (sim[j] - sim[0])
+                fsim[j] = fun(sim[j])
+        order = np.argsort(fsim, kind="stable")
+        sim, fsim = sim[order], fsim[order]
+    return sim, shrinks
+
+
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_shrink_steps_are_counted(adaptive):
+    """NelderMeadResult.shrinks equals the shrinks of scipy's loop written out (whose
+    simplex equals scipy's own); NM^d reports its own, and run_stage both stages'."""
+    rng = np.random.default_rng(7)
+    total = 0
+    for n in (2, 5, 10):
+        s0 = handtrack.make_initial_simplex(rng.uniform(-1.5, 1.5, n), rng.uniform(0.1, 0.5, n))
+        k = 300
+        ref_sim, ref_shrinks = _nelder_mead_shrinks(rosen, s0, k, adaptive)
+        np.testing.assert_allclose(ref_sim, scipy_simplex(rosen, s0, k, adaptive)[0], atol=1e-10)
+        coef = "adaptive" if adaptive else "standard"
+        r = handtrack.nelder_mead(rosen, s0, coef=coef, eps=0.0, max_iter=k)
+        np.testing.assert_allclose(r.simplex, ref_sim, rtol=0, atol=1e-10)
+        assert r.shrinks == ref_shrinks, (n, r.shrinks, ref_shrinks)
+        total += ref_shrinks
+    assert total > 0  # the comparison saw shrinks

@@ -80,6 +80,7 @@ struct NelderMeadResult {
   int nit = 0;               // iterations done
   std::int64_t nfev = 0;     // objective evaluations
   int reseeds = 0;           // NM^d: degenerate vertices re-seeded
+  int shrinks = 0;           // shrink steps (n evaluations each, less NM^d's cached ones)
   // NM^d over Ψ alone (finger_offset 0, n = feasible->dim): vertices whose f
   // was known from an earlier visit to the same sample, so not evaluated.
   std::int64_t cached = 0;

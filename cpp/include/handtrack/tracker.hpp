@@ -79,6 +79,8 @@ struct StageResult {
   bool converged = false;      // Eq. 3 met (both stages when two_stage)
   int nit = 0;
   std::int64_t nfev = 0;
+  int shrinks_discrete = 0;    // NM^d shrink steps (two_stage only)
+  int shrinks_continuous = 0;  // NM^c shrink steps
 };
 
 // Runs M searches. fixed_states (M, 26): each search's starting state, whose
