@@ -194,26 +194,18 @@ class Engine {
         }
         fsim_[size_t(worst)] = f_accept;
       } else {
-        // Every vertex first (shrunk, and on Ψ for NM^d), then every f, in the
-        // same order: the same vertices, samples and f as one vertex at a time
-        // (projecting reads vertices, never f), but the kd-tree queries no
-        // longer alternate with evaluations, each of which evicts the other's
-        // data from the caches (BENCHMARKS.md, session 23).
         const double* x0 = v(size_t(best));
         for (size_t r = 1; r < m_; ++r) {
           const int slot = ord_[r];
           double* x = v(size_t(slot));
           std::copy(x, x + n_, old_.begin());
           for (int i = 0; i < n_; ++i) x[i] = x0[i] + c.sigma * (x[i] - x0[i]);
-          shrunk_sample_[r] = o_.feasible ? project(x, slot) : -1;
+          const std::ptrdiff_t sample = o_.feasible ? project(x, slot) : -1;
+          fsim_[size_t(slot)] = eval(x, sample);
           for (int i = 0; i < n_; ++i) {
             const double d = x[i] - old_[size_t(i)];
             moved += d * d;
           }
-        }
-        for (size_t r = 1; r < m_; ++r) {
-          const int slot = ord_[r];
-          fsim_[size_t(slot)] = eval(v(size_t(slot)), shrunk_sample_[r]);
         }
         ++shrinks_;
       }
@@ -346,7 +338,6 @@ class Engine {
   std::vector<double> query_ = std::vector<double>(size_t(o_.feasible ? o_.feasible->dim() : 0));
   bool memo_ = false;
   std::unordered_map<std::ptrdiff_t, double> memo_f_;  // NM^d: f per sample index
-  std::vector<std::ptrdiff_t> shrunk_sample_ = std::vector<std::ptrdiff_t>(m_, -1);
   int shrinks_ = 0;
   std::int64_t nfev_ = 0;
   std::int64_t cached_ = 0;
