@@ -74,6 +74,18 @@ class TrackerConfig:
     # everywhere: 5 of paper_one_pass.json's 30 gave 3.39 px / 1.2 % lost against
     # 3.31 / 0.9 over 25 tracks (BENCHMARKS.md, session 17).
     finger_predicted_simplices: int = 0
+    # Beyond the paper: the finger_tilt_simplices local simplices just before the
+    # predicted ones start from their global pose turned out of the image plane (about
+    # a random axis in the camera's x-y plane through the hand's root) by
+    # finger_tilt_deg, so that the finger search refits theta under a tilt the
+    # alternation cannot reach: a tilted palm with compensating flexion is a joint mode
+    # in which each stage holds the other's wrong half fixed. Measured and off
+    # everywhere: 5 of paper_one_pass.json's 30 at 12 deg gave 3.63 px / 3.1 % lost
+    # against 3.69 / 3.2 on the 50 held-out tracks and 3.30 / 1.4 against 3.39 / 1.7 on
+    # seeds 0-4, within the noise; palm_rotation gained, fast_fingers lost
+    # (BENCHMARKS.md, session 23).
+    finger_tilt_simplices: int = 0
+    finger_tilt_deg: float = 12.0
     finger_step_scale: float = 1.0  # "principal": simplex steps in local standard deviations
     finger_min_step_deg: float = 2.0  # "principal": smallest step
     eps_discrete: float = 1e-3  # Eq. 3 for NM^d (rad^2 summed over vertices)
@@ -314,6 +326,22 @@ class TrackerConfig:
             <= self.finger_simplices,
             "finger_predicted_simplices",
             "an integer in [0, finger_simplices - finger_wide_simplices]",
+        )
+        check(
+            integer(self.finger_tilt_simplices)
+            and 0 <= self.finger_tilt_simplices
+            and self.finger_tilt_simplices
+            + self.finger_predicted_simplices
+            + self.finger_wide_simplices
+            <= self.finger_simplices,
+            "finger_tilt_simplices",
+            "an integer in [0, finger_simplices - finger_wide_simplices"
+            " - finger_predicted_simplices]",
+        )
+        check(
+            number(self.finger_tilt_deg) and 0 < self.finger_tilt_deg <= 90,
+            "finger_tilt_deg",
+            "a number in (0, 90]",
         )
         check(
             self.finger_predicted_simplices == 0 or self.finger_simplex == "samples",

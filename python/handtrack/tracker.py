@@ -464,6 +464,25 @@ class Tracker:
                 simplices[i, 1:, :] += (signs * std * c.finger_step_scale)[:, None] * vt
         return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
 
+    def _tilt(self, starts: np.ndarray) -> None:
+        """Turns the global pose of the ``finger_tilt_simplices`` finger starts just
+        before the predicted and wide ones out of the image plane, in place: by
+        ``finger_tilt_deg`` about a random axis in the camera's x-y plane, through the
+        hand's root (the translation stays)."""
+        c = self.config
+        local = len(starts) - min(c.finger_wide_simplices, len(starts))
+        end = local - min(c.finger_predicted_simplices, local)
+        n = min(c.finger_tilt_simplices, end)
+        if n == 0:
+            return
+        rows = slice(end - n, end)
+        phi = self.rng.uniform(0.0, 2.0 * np.pi, n)
+        axis = np.stack([np.cos(phi), np.sin(phi), np.zeros(n)], axis=1)
+        turned = Rotation.from_rotvec(np.radians(c.finger_tilt_deg) * axis) * Rotation.from_rotvec(
+            starts[rows, 0:3]
+        )
+        starts[rows, 0:3] = rotvecs_near(turned, starts[rows, 0:3])
+
     def _centres(self, theta: np.ndarray, local: int) -> np.ndarray:
         """(M, 20) -> (local, 20): where the local finger simplices draw their vertices:
         each particle's theta, moved for the ``finger_predicted_simplices`` last of them
@@ -570,6 +589,7 @@ class Tracker:
             # Finger articulation: two-stage NM over theta, g fixed (Eq. 2).
             starts = particles[self._draw(c.finger_simplices, log_w)].copy()
             starts[:, :6] = g["state"][self._draw(c.finger_simplices, g_logw), :6]
+            self._tilt(starts)
             two_stage = c.two_stage and c.use_feasible_space
             f = self._run(
                 obs,

@@ -532,6 +532,68 @@ def test_predicted_finger_simplices_draw_around_the_moved_theta(feasible):
         TrackerConfig(finger_simplex="principal", finger_predicted_simplices=1)
 
 
+def test_tilted_finger_starts_turn_out_of_the_image_plane(feasible):
+    """finger_tilt_simplices: the starts just before the predicted and wide ones turn
+    by finger_tilt_deg about an axis in the camera's x-y plane through the hand's
+    root; everything else (their translation and theta, every other start) stays."""
+    from handtrack.tracker import Tracker
+
+    m, wide, pred, tilt, deg = 9, 2, 1, 3, 12.0
+    config = TrackerConfig(
+        finger_simplices=m,
+        finger_wide_simplices=wide,
+        finger_predicted_simplices=pred,
+        finger_tilt_simplices=tilt,
+        finger_tilt_deg=deg,
+    )
+    model = ht.HandModel()
+    tracker = Tracker(model, ht.Camera(320, 240, 300, 300, 160, 120), config, feasible, seed=4)
+    rng = np.random.default_rng(0)
+    starts = np.zeros((m, 26))
+    starts[:, 0:3] = Rotation.random(m, random_state=1).as_rotvec() * 1.3  # some |r| > pi
+    starts[:, 3:6] = rng.uniform([-50, -50, 400], [50, 50, 600], (m, 3))
+    starts[:, 6:] = np.asarray(feasible.samples)[rng.integers(0, feasible.size, m)]
+    before = starts.copy()
+    tracker._tilt(starts)
+    turned = list(range(m - wide - pred - tilt, m - wide - pred))
+    kept = [i for i in range(m) if i not in turned]
+    np.testing.assert_array_equal(starts[kept], before[kept])
+    np.testing.assert_array_equal(starts[:, 3:], before[:, 3:])
+    for i in turned:
+        R0 = Rotation.from_rotvec(before[i, 0:3]).as_matrix()
+        R1 = Rotation.from_rotvec(starts[i, 0:3]).as_matrix()
+        axis, angle = _axis_angle(R1 @ R0.T)  # the turn, in the camera frame
+        assert abs(np.degrees(angle) - deg) < 1e-9 and abs(axis[2]) < 1e-9, (i, axis, angle)
+        # The vector stays continuous with its start: nearer to it than its twin (the
+        # same rotation the other way round, 2 pi - |r| about -r).
+        r = starts[i, 0:3]
+        twin = r * (1 - 2 * np.pi / np.linalg.norm(r))
+        assert np.linalg.norm(r - before[i, 0:3]) < np.linalg.norm(twin - before[i, 0:3])
+        # Through the root: every keypoint turns about the translation.
+        kp0, kp1 = model.keypoints(before[i]), model.keypoints(starts[i])
+        t = before[i, 3:6]
+        np.testing.assert_allclose(kp1 - t, (kp0 - t) @ (R1 @ R0.T).T, atol=1e-9)
+    axes = [
+        _axis_angle(
+            Rotation.from_rotvec(starts[i, 0:3]).as_matrix()
+            @ Rotation.from_rotvec(before[i, 0:3]).as_matrix().T
+        )[0]
+        for i in turned
+    ]
+    assert min(np.linalg.norm(a - b) for a, b in zip(axes, axes[1:])) > 1e-3  # random axes
+    with pytest.raises(ValueError, match="finger_tilt_simplices"):
+        TrackerConfig(finger_simplices=4, finger_wide_simplices=2, finger_tilt_simplices=3)
+    with pytest.raises(ValueError, match="finger_tilt_deg"):
+        TrackerConfig(finger_tilt_deg=0)
+
+
+def _axis_angle(R: np.ndarray) -> tuple[np.ndarray, float]:
+    """Axis and angle of a rotation matrix, from its trace and skew part (not scipy)."""
+    angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return axis / np.linalg.norm(axis), angle
+
+
 def test_mcnm_tracks_a_rendered_sequence(sequence, tmp_path, feasible):
     out = run_track(sequence, tmp_path, feasible)
     doc = read_result(out)
