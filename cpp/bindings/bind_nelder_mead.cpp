@@ -36,7 +36,8 @@ class PyObjective : public Objective {
 
 NelderMeadOptions make_options(const py::object& feasible, int finger_offset, double eps,
                                int max_iter, double rho, double chi, double psi, double sigma,
-                               bool reseed_degenerate, bool memoize_samples = true) {
+                               bool reseed_degenerate, bool memoize_samples = true,
+                               bool stop_at_shrink = false) {
   NelderMeadOptions o;
   o.coefficients = {rho, chi, psi, sigma};
   o.eps = eps;
@@ -45,6 +46,7 @@ NelderMeadOptions make_options(const py::object& feasible, int finger_offset, do
   o.finger_offset = finger_offset;
   o.reseed_degenerate = reseed_degenerate;
   o.memoize_samples = memoize_samples;
+  o.stop_at_shrink = stop_at_shrink;
   return o;
 }
 
@@ -107,7 +109,7 @@ void bind_nelder_mead(py::module_& m) {
       "_nelder_mead",
       [](const py::function& fun, const py::handle& initial_simplex, const py::object& feasible,
          int finger_offset, double eps, int max_iter, double rho, double chi, double psi,
-         double sigma, bool reseed_degenerate, bool memoize_samples) {
+         double sigma, bool reseed_degenerate, bool memoize_samples, bool stop_at_shrink) {
         py::array raw = py::array::ensure(initial_simplex);
         if (!raw || raw.ndim() != 2 || raw.shape(1) < 1)
           throw py::value_error("initial_simplex: expected shape (n+1, n), got " +
@@ -117,12 +119,13 @@ void bind_nelder_mead(py::module_& m) {
         if (!feasible.is_none()) require_bounded(s, "initial_simplex", kMaxFeasibleCoordinate);
         PyObjective f(fun, int(s.shape(1)));
         const auto o = make_options(feasible, finger_offset, eps, max_iter, rho, chi, psi, sigma,
-                                    reseed_degenerate, memoize_samples);
+                                    reseed_degenerate, memoize_samples, stop_at_shrink);
         return nelder_mead(f, rows_view(s), o);
       },
       py::arg("fun"), py::arg("initial_simplex"), py::arg("feasible"), py::arg("finger_offset"),
       py::arg("eps"), py::arg("max_iter"), py::arg("rho"), py::arg("chi"), py::arg("psi"),
-      py::arg("sigma"), py::arg("reseed_degenerate"), py::arg("memoize_samples"));
+      py::arg("sigma"), py::arg("reseed_degenerate"), py::arg("memoize_samples"),
+      py::arg("stop_at_shrink") = false);
 
   m.def(
       "_nelder_mead_batch",

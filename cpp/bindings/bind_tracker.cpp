@@ -12,12 +12,13 @@ namespace handtrack::bindings {
 namespace {
 
 NelderMeadOptions stage_options(double eps, int max_iter, bool adaptive, int n,
-                                const FeasibleSpace* feasible) {
+                                const FeasibleSpace* feasible, bool stop_at_shrink) {
   if (!(eps > 0) || max_iter < 1)
     throw py::value_error("eps/max_iter: expected eps > 0 and max_iter >= 1");
   NelderMeadOptions o;
   o.coefficients =
       adaptive ? NelderMeadCoefficients::adaptive(n) : NelderMeadCoefficients::standard();
+  o.stop_at_shrink = stop_at_shrink;
   o.eps = eps;
   o.max_iter = max_iter;
   o.feasible = feasible;
@@ -148,7 +149,8 @@ void bind_tracker(py::module_& m) {
          const py::object& simplices, std::vector<int> free, bool two_stage,
          const FeasibleSpace* feasible, double eps_discrete, double eps_continuous,
          int max_iter_discrete, int max_iter_continuous, bool adaptive, int num_threads,
-         const std::string& hidden, double hidden_sample_log, const py::object& prior_sigma) {
+         const std::string& hidden, double hidden_sample_log, const py::object& prior_sigma,
+         bool stop_at_shrink) {
         auto fixed = as_rows(fixed_states, kStateDim, "fixed_states");
         require_finite(fixed, "fixed_states");
         auto s = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(simplices);
@@ -170,9 +172,10 @@ void bind_tracker(py::module_& m) {
         StageOptions o;
         o.free = std::move(free);
         o.two_stage = two_stage;
-        o.discrete = stage_options(eps_discrete, max_iter_discrete, adaptive, int(n), feasible);
-        o.continuous =
-            stage_options(eps_continuous, max_iter_continuous, adaptive, int(n), nullptr);
+        o.discrete = stage_options(eps_discrete, max_iter_discrete, adaptive, int(n), feasible,
+                                   stop_at_shrink);
+        o.continuous = stage_options(eps_continuous, max_iter_continuous, adaptive, int(n), nullptr,
+                                     stop_at_shrink);
         o.score = score_options(hidden, hidden_sample_log, prior_sigma);
         std::vector<StageResult> r;
         {
@@ -213,6 +216,7 @@ void bind_tracker(py::module_& m) {
       py::arg("max_iter_discrete") = 100, py::arg("max_iter_continuous") = 200,
       py::arg("adaptive") = true, py::arg("num_threads") = 0, py::arg("hidden") = "mean",
       py::arg("hidden_sample_log") = 0.0, py::arg("prior_sigma") = py::none(),
+      py::arg("stop_at_shrink") = false,
       R"doc(One tracker stage: M Nelder-Mead searches on all cores (GIL released).
 
 fixed_states (M, 26): each search's start; entries outside `free` stay fixed.
@@ -221,6 +225,7 @@ two_stage: NM^d (vertices snapped to `feasible`) then NM^c (Eq. 2); else NM^c on
 hidden: how hidden edge samples score ('drop' as the paper, 'constant' = hidden_sample_log
 each, 'mean' = the mean of the visible ones; see tracker.hpp);
 prior_sigma: None or (26,) temporal prior std around each start (<= 0: none).
+stop_at_shrink: end each search where it would shrink (NelderMeadOptions).
 Returns a dict: state (M, 26) Eq. 4 centroids, best_state, log_likelihood (M,)
 at the centroid, best_objective, converged (Eq. 3), nit, nfev, shrinks_discrete (NM^d),
 shrinks_continuous (NM^c).)doc");

@@ -95,6 +95,13 @@ class TrackerConfig:
     max_iter_continuous: int = 60
     max_iter_global: int = 60
     adaptive_coefficients: bool = True  # Gao & Han's NM coefficients for high dimension
+    # Beyond the paper: each finger search (NM^d and NM^c) ends where Nelder-Mead would
+    # shrink, i.e. where both contractions failed, instead of shrinking the simplex.
+    # With the adaptive coefficients a shrink moves each vertex only 1/n of the way to
+    # the best one and costs n = 20 evaluations: up to a third of the finger search's
+    # evaluations went to shrinks (BENCHMARKS.md, session 23). The same for every
+    # stage lost the palm's rotation (palm_rotation 3.17 -> 5.26 px over 4 tracks).
+    finger_stop_at_shrink: bool = False
     # Particle weights p(z|x)^(1/T); T = 1 is the paper's p(z|x). With T = 1 a frame's
     # particles differ by tens to hundreds of log units, one takes all the weight and the
     # next frame restarts every simplex from it; T = 30 keeps several hypotheses alive
@@ -393,6 +400,7 @@ class TrackerConfig:
             "two_stage",
             "polish_output",
             "smooth_output",
+            "finger_stop_at_shrink",
         ):
             check(isinstance(getattr(self, name), bool), name, "true or false")
         check(

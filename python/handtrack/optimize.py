@@ -79,6 +79,7 @@ def nelder_mead(
     finger_offset: int = 0,
     reseed_degenerate: bool = True,
     memoize: bool = True,
+    stop_at_shrink: bool = False,
 ) -> NelderMeadResult:
     """Minimise ``fun`` from ``initial_simplex`` (n+1, n).
 
@@ -92,6 +93,9 @@ def nelder_mead(
     ``fun`` is called once per sample and its value remembered for the rest of the
     search (``cached`` counts the reuses); pass ``memoize=False`` if ``fun`` is not a
     function of x alone.
+
+    ``stop_at_shrink`` ends the search where it would shrink (both contractions
+    failed) instead: ``converged`` stays False, ``shrinks`` is 0.
     """
     if not callable(fun):
         raise TypeError(f"fun: expected a callable, got {type(fun).__name__}")
@@ -109,6 +113,7 @@ def nelder_mead(
         sigma,
         bool(reseed_degenerate),
         bool(memoize),
+        bool(stop_at_shrink),
     )
 
 

@@ -563,6 +563,7 @@ class Tracker:
             hidden=c.hidden_samples,
             hidden_sample_log=self._hidden_log if hidden_log is None else hidden_log,
             prior_sigma=c.prior_sigma(),
+            stop_at_shrink=c.finger_stop_at_shrink and list(free) == FINGERS,
         )
 
     def _mcnm(self, obs) -> int:

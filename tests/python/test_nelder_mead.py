@@ -189,9 +189,10 @@ def test_bad_input():
         handtrack.make_initial_simplex(np.zeros(2), np.zeros(2))
 
 
-def _nelder_mead_shrinks(fun, s0, k, adaptive):
+def _nelder_mead_shrinks(fun, s0, k, adaptive, stop_at_shrink=False):
     """scipy's Nelder-Mead loop written out in numpy, counting its shrink steps (scipy
-    does not report them); the final simplex is checked against scipy's below."""
+    does not report them); the final simplex is checked against scipy's below. With
+    ``stop_at_shrink`` it returns (simplex, iterations done) where it would first shrink."""
     n = s0.shape[1]
     rho, chi, psi, sigma = (
         (1, 1 + 2 / n, 0.75 - 1 / (2 * n), 1 - 1 / n) if adaptive else (1, 2, 0.5, 0.5)
@@ -201,7 +202,7 @@ def _nelder_mead_shrinks(fun, s0, k, adaptive):
     order = np.argsort(fsim, kind="stable")
     sim, fsim = sim[order], fsim[order]
     shrinks = 0
-    for _ in range(k):
+    for it in range(k):
         xbar = np.add.reduce(sim[:-1], 0) / n
         xr = (1 + rho) * xbar - rho * sim[-1]
         fxr = fun(xr)
@@ -226,6 +227,8 @@ def _nelder_mead_shrinks(fun, s0, k, adaptive):
                 sim[-1], fsim[-1] = xcc, fxcc
             else:
                 shrink = True
+        if shrink and stop_at_shrink:
+            return sim, it
         if shrink:
             shrinks += 1
             for j in range(1, n + 1):
@@ -233,7 +236,7 @@ def _nelder_mead_shrinks(fun, s0, k, adaptive):
                 fsim[j] = fun(sim[j])
         order = np.argsort(fsim, kind="stable")
         sim, fsim = sim[order], fsim[order]
-    return sim, shrinks
+    return (sim, k) if stop_at_shrink else (sim, shrinks)
 
 
 @pytest.mark.parametrize("adaptive", [False, True])
@@ -253,3 +256,25 @@ def test_shrink_steps_are_counted(adaptive):
         assert r.shrinks == ref_shrinks, (n, r.shrinks, ref_shrinks)
         total += ref_shrinks
     assert total > 0  # the comparison saw shrinks
+
+
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_stop_at_shrink_ends_where_the_first_shrink_would_be(adaptive):
+    """stop_at_shrink: the search ends, unconverged and without a shrink, at the
+    iteration and simplex where scipy's loop (written out) first shrinks."""
+    rng = np.random.default_rng(8)
+    coef = "adaptive" if adaptive else "standard"
+    stopped = 0
+    for n in (2, 5, 10):
+        s0 = handtrack.make_initial_simplex(rng.uniform(-1.5, 1.5, n), rng.uniform(0.1, 0.5, n))
+        ref_sim, ref_nit = _nelder_mead_shrinks(rosen, s0, 3000, adaptive, stop_at_shrink=True)
+        r = handtrack.nelder_mead(rosen, s0, coef=coef, eps=0.0, max_iter=3000, stop_at_shrink=True)
+        full = handtrack.nelder_mead(rosen, s0, coef=coef, eps=0.0, max_iter=3000)
+        assert r.nit == ref_nit and r.shrinks == 0 and not r.converged, (n, r.nit, ref_nit)
+        np.testing.assert_allclose(r.simplex, ref_sim, rtol=0, atol=1e-10)
+        if ref_nit < 3000:  # it stopped: the full search went on to shrink
+            stopped += 1
+            assert full.shrinks > 0 and r.nfev < full.nfev
+        else:  # it never shrinks: the same search
+            assert full.shrinks == 0 and r.nfev == full.nfev
+    assert stopped >= 2

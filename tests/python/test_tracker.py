@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import cv2
 import handtrack as ht
 import numpy as np
 import pytest
@@ -988,3 +989,42 @@ def test_skin_static_foreground_drops_the_clutter_frame_0_showed(sequence, feasi
         assert recall[1] >= 0.95 * recall[0], (i, recall)
         gains.append(precision[1] - precision[0])
     assert min(gains) > 0.3, gains  # ~0.5 on every frame here
+
+
+def test_finger_stop_at_shrink_ends_the_finger_searches_before_a_shrink(sequence, feasible):
+    """finger_stop_at_shrink: the finger searches end where they would shrink, so they
+    make no shrink and a frame fewer evaluations, the other stages shrink as before,
+    and it still tracks (a few px off the truth)."""
+    from handtrack import _core
+    from handtrack.tracker import Tracker
+
+    cam, gt, model, frames = load_sequence(sequence)
+    counts = {}
+    for stop in (False, True):
+        config = TrackerConfig(**FAST, finger_stop_at_shrink=stop)
+        tracker = Tracker(model, cam, config, feasible, seed=2)
+        shrinks, other, real = [], [], _core.run_stage
+
+        def spy(*a, real=real, shrinks=shrinks, other=other, **k):
+            r = real(*a, **k)
+            n = int(r["shrinks_discrete"].sum() + r["shrinks_continuous"].sum())
+            (shrinks if k["two_stage"] else other).append(n)
+            return r
+
+        _core.run_stage = spy
+        try:
+            tracker.initialise(cv2.imread(str(frames[0])), np.asarray(gt["frames"][0]["state"]))
+            ests = [tracker.step(cv2.imread(str(f))) for f in frames[1:4]]
+        finally:
+            _core.run_stage = real
+        counts[stop] = (sum(shrinks), sum(e.nfev for e in ests), sum(other))
+        px = [
+            np.abs(cam.project(model.keypoints(e.state)) - np.asarray(g["keypoints_2d_px"])).mean()
+            for e, g in zip(ests, gt["frames"][1:4])
+        ]
+        assert max(px) < 10, (stop, px)
+    assert counts[False][0] > 0 and counts[True][0] == 0, counts
+    assert counts[True][1] < 0.9 * counts[False][1], counts
+    assert counts[True][2] > 0  # the global and joint searches still shrink
+    with pytest.raises(ValueError, match="finger_stop_at_shrink"):
+        TrackerConfig(finger_stop_at_shrink="yes")

@@ -68,6 +68,9 @@ struct NelderMeadOptions {
   // once per sample and remembered for the rest of the search. Turn off for
   // an objective that is not a function of x alone (e.g. noisy).
   bool memoize_samples = true;
+  // Stop where a shrink would be (the contraction failed): the simplex is at
+  // its scale of the objective, and a shrink would cost n evaluations.
+  bool stop_at_shrink = false;
 };
 
 struct NelderMeadResult {
