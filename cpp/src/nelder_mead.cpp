@@ -183,9 +183,10 @@ class Engine {
         }
       }
 
+      if (shrink && o_.stop_at_shrink) break;  // this iteration is not done
+
       // Eq. 3: Σ_j ‖x_j^k − x_j^{k+1}‖², vertices followed by identity.
       double moved = 0.0;
-      if (shrink && o_.stop_at_shrink) break;
       if (!shrink) {
         double* w = v(size_t(worst));
         for (int i = 0; i < n_; ++i) {

@@ -99,8 +99,11 @@ class TrackerConfig:
     # shrink, i.e. where both contractions failed, instead of shrinking the simplex.
     # With the adaptive coefficients a shrink moves each vertex only 1/n of the way to
     # the best one and costs n = 20 evaluations: up to a third of the finger search's
-    # evaluations went to shrinks (BENCHMARKS.md, session 23). The same for every
-    # stage lost the palm's rotation (palm_rotation 3.17 -> 5.26 px over 4 tracks).
+    # evaluations went to shrinks. Measured and off everywhere: paper_one_pass.json
+    # runs at ~10 frames/s instead of ~7.5-8 with it, but gave 3.89 px / 4.5 % lost
+    # against 3.69 / 3.2 on the 50 held-out tracks; the same for every stage lost the
+    # palm's rotation (palm_rotation 3.17 -> 5.26 px over 4 tracks; BENCHMARKS.md,
+    # session 23).
     finger_stop_at_shrink: bool = False
     # Particle weights p(z|x)^(1/T); T = 1 is the paper's p(z|x). With T = 1 a frame's
     # particles differ by tens to hundreds of log units, one takes all the weight and the
