@@ -92,6 +92,7 @@ def main() -> None:
         from handtrack.config import TrackerConfig
         from handtrack.pipeline import load_feasible_space
 
+        # Loaded for --one-at-a-time too, so that both runs hold the same memory.
         psi = load_feasible_space(TrackerConfig(), seed=0)
         samples = np.asarray(psi.samples)
         rng = np.random.default_rng(2)

@@ -448,10 +448,10 @@ class Tracker:
             return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
         k = min(c.finger_neighbours, psi.size)
         if c.finger_simplex == "samples":
-            wide = min(c.finger_wide_simplices, m)
-            local = m - wide
-            simplices[:local, 1:, :] = self._neighbour_vertices(self._centres(theta, local), k)
-            if wide:
+            _, predicted, local = self._finger_blocks(m)
+            centres = self._centres(theta[:local], predicted)
+            simplices[:local, 1:, :] = self._neighbour_vertices(centres, k)
+            if local < m:
                 kw = min(c.finger_wide_neighbours or psi.size, psi.size)
                 simplices[local:, 1:, :] = self._neighbour_vertices(theta[local:], kw)
         else:
@@ -464,18 +464,28 @@ class Tracker:
                 simplices[i, 1:, :] += (signs * std * c.finger_step_scale)[:, None] * vt
         return np.clip(simplices, DOF_LOWER[6:], DOF_UPPER[6:])
 
+    def _finger_blocks(self, m: int) -> tuple[int, int, int]:
+        """Where each kind of the M finger simplices starts: the plain local ones come
+        first, then the ``finger_tilt_simplices`` tilted, the
+        ``finger_predicted_simplices`` predicted and the ``finger_wide_simplices`` wide
+        ones. Returns the first tilted, predicted and wide index."""
+        c = self.config
+        wide = m - min(c.finger_wide_simplices, m)
+        predicted = wide - min(c.finger_predicted_simplices, wide)
+        tilted = predicted - min(c.finger_tilt_simplices, predicted)
+        return tilted, predicted, wide
+
     def _tilt(self, starts: np.ndarray) -> None:
         """Turns the global pose of the ``finger_tilt_simplices`` finger starts just
         before the predicted and wide ones out of the image plane, in place: by
         ``finger_tilt_deg`` about a random axis in the camera's x-y plane, through the
         hand's root (the translation stays)."""
         c = self.config
-        local = len(starts) - min(c.finger_wide_simplices, len(starts))
-        end = local - min(c.finger_predicted_simplices, local)
-        n = min(c.finger_tilt_simplices, end)
+        tilted, predicted, _ = self._finger_blocks(len(starts))
+        n = predicted - tilted
         if n == 0:
             return
-        rows = slice(end - n, end)
+        rows = slice(tilted, predicted)
         phi = self.rng.uniform(0.0, 2.0 * np.pi, n)
         axis = np.stack([np.cos(phi), np.sin(phi), np.zeros(n)], axis=1)
         turned = Rotation.from_rotvec(np.radians(c.finger_tilt_deg) * axis) * Rotation.from_rotvec(
@@ -483,16 +493,16 @@ class Tracker:
         )
         starts[rows, 0:3] = rotvecs_near(turned, starts[rows, 0:3])
 
-    def _centres(self, theta: np.ndarray, local: int) -> np.ndarray:
-        """(M, 20) -> (local, 20): where the local finger simplices draw their vertices:
-        each particle's theta, moved for the ``finger_predicted_simplices`` last of them
-        by the search estimate's change over the last frame."""
-        centres = theta[:local].copy()
-        pred = min(self.config.finger_predicted_simplices, local)
-        if pred and len(self.history) >= 2:
+    def _centres(self, theta: np.ndarray, predicted: int) -> np.ndarray:
+        """(local, 20) -> (local, 20): where the local finger simplices draw their
+        vertices: each particle's theta, moved from row ``predicted`` on (the
+        ``finger_predicted_simplices``) by the search estimate's change over the last
+        frame."""
+        centres = theta.copy()
+        if predicted < len(theta) and len(self.history) >= 2:
             change = self.history[-1][6:] - self.history[-2][6:]
-            moved = centres[local - pred :] + change
-            centres[local - pred :] = np.clip(moved, DOF_LOWER[6:], DOF_UPPER[6:])
+            moved = centres[predicted:] + change
+            centres[predicted:] = np.clip(moved, DOF_LOWER[6:], DOF_UPPER[6:])
         return centres
 
     def _neighbour_vertices(self, theta: np.ndarray, k: int) -> np.ndarray:
