@@ -191,19 +191,23 @@ void bind_likelihood(py::module_& m) {
       py::arg("config") = LikelihoodConfig(), "log p_k per sample, (K,) float64 (0 if hidden).");
   m.def(
       "xor_count",
-      [](const Observation& obs, const py::array& mask_or_spans) {
+      [](const Observation& obs, const py::array& mask_or_spans, int row_step) {
         const Silhouette s = silhouette_from(obs, mask_or_spans);
-        return xor_count(obs, s.data(), int(s.size()));
+        return xor_count(obs, s.data(), int(s.size()), row_step);
       },
-      py::arg("obs"), py::arg("mask_or_spans"),
-      "|F xor M| for a model mask (H, W) or spans (N, 3) of (y, x_begin, x_end).");
+      py::arg("obs"), py::arg("mask_or_spans"), py::arg("row_step") = 1,
+      "|F xor M| for a model mask (H, W) or spans (N, 3) of (y, x_begin, x_end); row_step > 1: "
+      "row_step x the XOR on the rows y % row_step == 0 (an estimate of the whole).");
   m.def(
       "silhouette_log_likelihood",
-      [](const Observation& obs, const py::array& mask_or_spans, const LikelihoodConfig& config) {
+      [](const Observation& obs, const py::array& mask_or_spans, const LikelihoodConfig& config,
+         int row_step) {
         const Silhouette s = silhouette_from(obs, mask_or_spans);
-        return silhouette_log_likelihood(obs, s.data(), int(s.size()), LikelihoodModel(config));
+        return silhouette_log_likelihood(obs, s.data(), int(s.size()), LikelihoodModel(config),
+                                         row_step);
       },
-      py::arg("obs"), py::arg("mask_or_spans"), py::arg("config") = LikelihoodConfig());
+      py::arg("obs"), py::arg("mask_or_spans"), py::arg("config") = LikelihoodConfig(),
+      py::arg("row_step") = 1);
   m.def(
       "likelihood_parts",
       [](const Observation& obs, const py::handle& points, const py::handle& normals,

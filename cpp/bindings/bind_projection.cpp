@@ -45,7 +45,10 @@ void bind_projection(py::module_& m) {
       .def_readwrite("reuse_solids", &ProjectionConfig::reuse_solids,
                      "reuse a solid's outline, edge samples and silhouette rows between "
                      "evaluations that leave it where it was, as the palm while the global pose "
-                     "is held (same result; off to measure it)");
+                     "is held (same result; off to measure it)")
+      .def_readwrite("silhouette_row_step", &ProjectionConfig::silhouette_row_step,
+                     "the silhouette on rows y % step == 0 only; the evaluator's XOR counts those "
+                     "rows times the step (1 = every row, the paper's XOR; 1..8)");
 
   py::class_<Projector>(m, "Projector", "Projects hand states into the image.")
       .def(py::init<const HandModel&, const Camera&, const ProjectionConfig&>(), py::arg("model"),

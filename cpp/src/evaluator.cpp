@@ -41,7 +41,8 @@ LikelihoodParts HandEvaluator::evaluate(const Observation& obs, const double* st
     }
   }
   return likelihood_parts(obs, ws.samples.data(), int(ws.samples.size()), ws.silhouette.data(),
-                          int(ws.silhouette.size()), likelihood_, memo);
+                          int(ws.silhouette.size()), likelihood_, memo,
+                          projector_.config().silhouette_row_step);
 }
 
 double HandEvaluator::objective(const Observation& obs, const double* state, ProjectedHand& ws,

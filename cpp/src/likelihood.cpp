@@ -245,11 +245,12 @@ struct XorArea {
   int64_t xor_px = 0, model_px = 0;
 };
 
-XorArea xor_area(const Observation& obs, const RowSpan* spans, int count) {
+XorArea xor_area(const Observation& obs, const RowSpan* spans, int count, int row_step) {
   int64_t inside = 0, model = 0;
   for (int i = 0; i < count; ++i) {
     const RowSpan& s = spans[i];
     if (s.y < 0 || s.y >= obs.height) continue;
+    if (row_step != 1 && s.y % row_step != 0) continue;
     const int xb = std::max(s.x_begin, 0), xe = std::min(s.x_end, obs.width);
     if (xe <= xb) continue;
     const int32_t* pre = obs.prefix_row(s.y);
@@ -257,12 +258,23 @@ XorArea xor_area(const Observation& obs, const RowSpan* spans, int count) {
     model += xe - xb;
   }
   // |F xor M| = |F| + |M| - 2 |F ∩ M|
-  return {obs.foreground_count + model - 2 * inside, model};
+  if (row_step == 1) return {obs.foreground_count + model - 2 * inside, model};
+  // Every row_step-th row stands for row_step rows: F, M and F ∩ M on the
+  // sampled rows, scaled. |F| there from the prefix sums' row totals.
+  int64_t foreground = 0;
+  for (int y = 0; y < obs.height; y += row_step) foreground += obs.prefix_row(y)[obs.width];
+  return {row_step * (foreground + model - 2 * inside), row_step * model};
+}
+
+void require_row_step(int row_step) {
+  require(row_step >= 1 && row_step <= kMaxSilhouetteRowStep, "row_step", "an integer in [1, 8]",
+          std::to_string(row_step));
 }
 }  // namespace
 
-int64_t xor_count(const Observation& obs, const RowSpan* spans, int count) noexcept {
-  return xor_area(obs, spans, count).xor_px;
+int64_t xor_count(const Observation& obs, const RowSpan* spans, int count, int row_step) {
+  require_row_step(row_step);
+  return xor_area(obs, spans, count, row_step).xor_px;
 }
 
 double silhouette_log_from_xor(const Observation& obs, int64_t xor_px, int64_t model_px,
@@ -284,8 +296,9 @@ double silhouette_log_from_xor(const Observation& obs, int64_t xor_px, int64_t m
 }
 
 double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, int count,
-                                 const LikelihoodModel& model) noexcept {
-  const XorArea area = xor_area(obs, spans, count);
+                                 const LikelihoodModel& model, int row_step) {
+  require_row_step(row_step);
+  const XorArea area = xor_area(obs, spans, count, row_step);
   return silhouette_log_from_xor(obs, area.xor_px, area.model_px, model);
 }
 
@@ -297,10 +310,11 @@ LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* sampl
 
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
                                  int sample_count, const RowSpan* spans, int span_count,
-                                 const LikelihoodModel& model, EdgeSumMemo* memo) noexcept {
+                                 const LikelihoodModel& model, EdgeSumMemo* memo,
+                                 int row_step) noexcept {
   LikelihoodParts parts;
   const EdgeTotal edge = edge_total(obs, samples, sample_count, model, memo);
-  const XorArea area = xor_area(obs, spans, span_count);
+  const XorArea area = xor_area(obs, spans, span_count, row_step);
   parts.edge_log = edge.log_sum;
   parts.visible_samples = edge.visible;
   parts.xor_px = area.xor_px;

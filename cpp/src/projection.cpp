@@ -241,6 +241,10 @@ inline int ceil_int(double v) {
   return i + (v > double(i));
 }
 
+// The least multiple of step (>= 1) that is >= v (v >= 0). Step 1 skips the
+// division: this runs once per outline edge.
+inline int round_up(int v, int step) { return step == 1 ? v : (v + step - 1) / step * step; }
+
 // Solid::entry_depth with everything that depends on the solid alone
 // hoisted out: the occlusion test casts ~100 rays per evaluation at a few
 // solids, and per ray only the terms in `dir` remain. Same equations as
@@ -503,6 +507,8 @@ void ProjectionConfig::validate() const {
   require(std::isfinite(occlusion_tolerance_mm) && occlusion_tolerance_mm >= 0,
           "occlusion_tolerance_mm", "a non-negative distance",
           std::to_string(occlusion_tolerance_mm));
+  require(silhouette_row_step >= 1 && silhouette_row_step <= kMaxSilhouetteRowStep,
+          "silhouette_row_step", "an integer in [1, 8]", std::to_string(silhouette_row_step));
 }
 
 Projector::Projector(const HandModel& model, const Camera& camera, const ProjectionConfig& config)
@@ -803,7 +809,10 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       y_hi = std::max(y_hi, o.y_max);
     }
   if (!(y_lo <= y_hi)) return;
-  const int row0 = std::max(0, int(std::ceil(y_lo)));
+  // Rows are counted from row0, a multiple of the step: the sampled rows are
+  // those with r % step == 0.
+  const int step = config_.silhouette_row_step;
+  const int row0 = round_up(std::max(0, int(std::ceil(y_lo))), step);
   const int row1 = std::min(H - 1, int(std::floor(y_hi)));
   if (row0 > row1) return;
   const int rows = row1 - row0 + 1;
@@ -848,7 +857,7 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
     }
     if (r0 > r1) continue;
     const double y_first = r0 + row0, y_last = r1 + row0;
-    for (int r = r0; r <= r1; ++r) {
+    for (int r = round_up(r0, step); r <= r1; r += step) {
       lo[r] = kInf;
       hi[r] = -kInf;
     }
@@ -867,17 +876,21 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
       const int eb = floor_int(std::clamp(std::max(a.y(), b.y()), y_first - 1, y_last)) - row0;
       if (ea > eb) continue;
       if (std::abs(dy) < 1e-12) {  // horizontal edge lying on a row centre
+        if (ea % step != 0) continue;
         lo[ea] = std::min(lo[ea], std::min(a.x(), b.x()));
         hi[ea] = std::max(hi[ea], std::max(a.x(), b.x()));
         continue;
       }
       const double slope = (b.x() - a.x()) / dy;
+      const int first = round_up(ea, step);
       if (dy > 0)
-        for (int r = ea; r <= eb; ++r) hi[r] = std::max(hi[r], a.x() + (r + row0 - a.y()) * slope);
+        for (int r = first; r <= eb; r += step)
+          hi[r] = std::max(hi[r], a.x() + (r + row0 - a.y()) * slope);
       else
-        for (int r = ea; r <= eb; ++r) lo[r] = std::min(lo[r], a.x() + (r + row0 - a.y()) * slope);
+        for (int r = first; r <= eb; r += step)
+          lo[r] = std::min(lo[r], a.x() + (r + row0 - a.y()) * slope);
     }
-    for (int r = r0; r <= r1; ++r) {
+    for (int r = round_up(r0, step); r <= r1; r += step) {
       if (!(lo[r] <= hi[r])) continue;
       // Pixel centres inside or on the boundary.
       const int xb = ceil_int(std::clamp(lo[r], 0.0, double(W)));
@@ -894,7 +907,7 @@ void Projector::compute_silhouette(ProjectedHand& out) const {
   }
   // Union of each row's intervals: insertion sort by x_begin in place in the
   // scratch rows (at most kNumSolids each), then merge.
-  for (int r = 0; r < rows; ++r) {
+  for (int r = 0; r < rows; r += step) {
     const int n = count[r];
     if (n == 0) continue;
     int* a = iv + 2 * size_t(r) * kNumSolids;

@@ -194,6 +194,11 @@ class TrackerConfig:
     num_samples: int = 200  # K edge samples
     circle_points: int = 16  # each cap circle projected as this polygon (4..64); the most
     circle_tolerance_px: float = 0.25  # > 0: fewer points where the polygon stays this close
+    # The search's silhouette XOR from every silhouette_row_step-th image row, times
+    # the step (1: every row, the paper's). 2 halves the silhouette's cost for an
+    # estimate of the XOR (BENCHMARKS.md, Tracker, session 24); masks (the skin
+    # model's label, the polish's band, outputs) always use every row.
+    silhouette_row_step: int = 1
     # "skin" (learned from frame 0), "mog2", or "skin_static": skin pixels that differ
     # from frame 0 by more than background_threshold grey levels in some channel (a
     # static camera: skin-coloured clutter stays put), except within background_margin_px
@@ -441,6 +446,11 @@ class TrackerConfig:
             "a number of pixels in [0, 100] (0: always circle_points)",
         )
         check(
+            integer(self.silhouette_row_step) and 1 <= self.silhouette_row_step <= 8,
+            "silhouette_row_step",
+            "an integer in [1, 8] (1: every row)",
+        )
+        check(
             integer(self.threads) and 0 <= self.threads <= 1024,
             "threads",
             "an integer in [0, 1024] (0: all cores)",
@@ -504,6 +514,7 @@ class TrackerConfig:
         p.num_samples = self.num_samples
         p.circle_points = self.circle_points
         p.circle_tolerance_px = float(self.circle_tolerance_px)
+        p.silhouette_row_step = self.silhouette_row_step
         return p
 
     @classmethod

@@ -184,11 +184,22 @@ class Tracker:
         self.config = config = config or TrackerConfig()
         config.validate()
         self.model, self.camera = model, camera
-        self.projector = _core.Projector(model, camera, config.projection_config())
-        self._plain_evaluator = _core.HandEvaluator(self.projector, config.likelihood_config())
+        projection = config.projection_config()
+        # The evaluators' projector, whose silhouette may skip rows (silhouette_row_step),
+        # and one with every row for masks and outlines.
+        self._search_projector = _core.Projector(model, camera, projection)
+        projection.silhouette_row_step = 1
+        self.projector = (
+            self._search_projector
+            if config.silhouette_row_step == 1
+            else _core.Projector(model, camera, projection)
+        )
+        self._plain_evaluator = _core.HandEvaluator(
+            self._search_projector, config.likelihood_config()
+        )
         self.evaluator = self._plain_evaluator  # the search's (clutter_likelihood may swap it)
         self.polish_evaluator = (
-            _core.HandEvaluator(self.projector, config.polish_likelihood_config())
+            _core.HandEvaluator(self._search_projector, config.polish_likelihood_config())
             if config.polish_output
             else None
         )
@@ -318,7 +329,9 @@ class Tracker:
             self.polish_active = self.polish_evaluator is not None and separated
             if c.clutter_likelihood and not separated:
                 self.clutter_active = True
-                self.evaluator = _core.HandEvaluator(self.projector, c.clutter_likelihood_config())
+                self.evaluator = _core.HandEvaluator(
+                    self._search_projector, c.clutter_likelihood_config()
+                )
 
     def step(self, frame: np.ndarray) -> FrameEstimate:
         if self.particles is None:

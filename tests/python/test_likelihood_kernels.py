@@ -91,6 +91,25 @@ def test_xor_count_equals_numpy_on_random_span_sets():
     assert _core.xor_count(obs, empty) == np.count_nonzero(fg)
 
 
+@pytest.mark.parametrize("row_step", [2, 3, 8])
+def test_xor_count_with_a_row_step_equals_numpy_on_the_sampled_rows(row_step):
+    """row_step: the XOR on the rows y % row_step == 0, times the step; a mask's other
+    rows are ignored. Out-of-range steps are a ValueError, not a crash."""
+    rng = np.random.default_rng(row_step)
+    h, w = 61, 90
+    fg = (rng.random((h, w)) < 0.4).astype(np.uint8)
+    obs = _core.Observation.from_maps(np.zeros((h, w), np.uint8), fg)
+    for _ in range(20):
+        spans, mask = random_spans(rng, h, w, rows=int(rng.integers(1, h)))
+        xor = fg.astype(bool) ^ mask.astype(bool)
+        expected = row_step * int(np.count_nonzero(xor[::row_step]))
+        assert _core.xor_count(obs, spans, row_step=row_step) == expected
+        assert _core.xor_count(obs, mask, row_step=row_step) == expected
+    for bad in (0, -1, 9):
+        with pytest.raises(ValueError, match="row_step"):
+            _core.xor_count(obs, mask, row_step=bad)
+
+
 def silhouette_scene(seed, model_fraction=0.3):
     """A random foreground (0/1 uint8), a random model mask (bool), and the observation
     of the foreground alone, 50 x 40 px."""

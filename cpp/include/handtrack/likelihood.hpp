@@ -127,13 +127,17 @@ int64_t silhouette_area(const RowSpan* spans, int count) noexcept;
 // |F xor M| = |F| + |M| - 2 |F ∩ M|, |F ∩ M| from the foreground's per-row
 // prefix sums: O(1) per span. Spans are clipped to the image here as well
 // (the contract already requires it); they must not overlap.
-int64_t xor_count(const Observation& obs, const RowSpan* spans, int count) noexcept;
+// row_step > 1 (at most kMaxSilhouetteRowStep): only the rows y % row_step
+// == 0 are counted (spans on other rows are ignored), and the count times
+// row_step estimates the whole XOR (ProjectionConfig::silhouette_row_step).
+// Throws std::invalid_argument on a row_step out of range.
+int64_t xor_count(const Observation& obs, const RowSpan* spans, int count, int row_step = 1);
 // log p_s = -(A / σ_s)² / 2 (or -A / σ_s) for a given XOR area and model area
 // |M| (see LikelihoodConfig: A is the XOR unless silhouette_uncovered_weight != 1).
 double silhouette_log_from_xor(const Observation& obs, int64_t xor_px, int64_t model_px,
                                const LikelihoodModel& model) noexcept;
 double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, int count,
-                                 const LikelihoodModel& model) noexcept;
+                                 const LikelihoodModel& model, int row_step = 1);
 
 // ---- Both (Eq. 5, log space) ----
 
@@ -142,10 +146,12 @@ LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* sampl
                                  const LikelihoodModel& model) noexcept;
 // The same, taking the edge sums of the first memo->sums.size() samples from
 // `memo` where known and recording them there where not (same result; the
-// caller keeps the memo valid for obs, model and those samples).
+// caller keeps the memo valid for obs, model and those samples), and the XOR
+// from every row_step-th row (as xor_count; row_step in [1, 8], unchecked).
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
                                  int sample_count, const RowSpan* spans, int span_count,
-                                 const LikelihoodModel& model, EdgeSumMemo* memo) noexcept;
+                                 const LikelihoodModel& model, EdgeSumMemo* memo,
+                                 int row_step = 1) noexcept;
 // log p(z | x) = edge_weight Σ_k log p_k + silhouette_weight log p_s.
 double log_likelihood(const Observation& obs, const EdgeSample* samples, int sample_count,
                       const RowSpan* spans, int span_count, const LikelihoodModel& model) noexcept;

@@ -46,6 +46,11 @@ struct ProjectionConfig {
   // held, the held digits of the output polish. Same results; off only to
   // measure what it saves.
   bool reuse_solids = true;
+  // The silhouette on every row_step-th image row only (rows y % row_step ==
+  // 0), for a likelihood that estimates the XOR area from those rows (the
+  // HandEvaluator passes the step on). 1: every row, the paper's XOR; 2 skips
+  // half the row spans, the largest part of the silhouette's cost. 1..8.
+  int silhouette_row_step = 1;
   void validate() const;
 };
 

@@ -44,5 +44,8 @@ struct RowSpan {
 
 using EdgeSamples = std::vector<EdgeSample>;
 using Silhouette = std::vector<RowSpan>;
+// The most rows a silhouette may skip between sampled ones
+// (ProjectionConfig::silhouette_row_step, the likelihood's row_step).
+constexpr int kMaxSilhouetteRowStep = 8;
 
 }  // namespace handtrack
