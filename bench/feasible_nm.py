@@ -64,7 +64,13 @@ def bench_index(name, samples, q, figures):
     print(
         f"[{name}] N={len(samples)}  cKDTree: {len(q) / t_ck:,.0f} q/s (build+query {t_ref:.2f}s)"
     )
-    configs = [("kdtree", {}), *(("randomized", {"trees": 4, "checks": c}) for c in (32, 128, 512))]
+    # "kdtree": the default, the main tree plus the principal-axes tree for k = 1
+    # (the same answers); "kdtree_main_only": the main tree alone.
+    configs = [
+        ("kdtree", {}),
+        ("kdtree", {"principal_leaf_max_size": 0}),
+        *(("randomized", {"trees": 4, "checks": c}) for c in (32, 128, 512)),
+    ]
     for index, kw in configs:
         t0 = time.perf_counter()
         fs = handtrack.FeasibleSpace(samples, index=index, **kw)
@@ -72,7 +78,10 @@ def bench_index(name, samples, q, figures):
         t1 = best_time(lambda fs=fs: fs.nearest(q, num_threads=1))
         t2 = best_time(lambda fs=fs: fs.nearest(q, num_threads=2))
         recall = float(np.mean(fs.nearest(q) == truth))
-        label = index if not kw else f"randomized_t{kw['trees']}_c{kw['checks']}"
+        if index == "kdtree":
+            label = "kdtree_main_only" if kw else "kdtree"
+        else:
+            label = f"randomized_t{kw['trees']}_c{kw['checks']}"
         figures[f"queries_per_s_1core_{name}_{label}"] = len(q) / t1
         figures[f"recall_at_1_{name}_{label}"] = recall
         print(

@@ -14,8 +14,8 @@ namespace {
 // FLANN then returns no neighbour at all (the result slots stay unset).
 constexpr double kMaxCoordinate = 1e100;
 
-FeasibleIndexParams make_params(const std::string& index, int trees, int checks,
-                                int leaf_max_size) {
+FeasibleIndexParams make_params(const std::string& index, int trees, int checks, int leaf_max_size,
+                                int principal_leaf_max_size) {
   FeasibleIndexParams p;
   if (index == "kdtree") {
     p.type = FeasibleIndexParams::Type::kKdTreeSingleExact;
@@ -27,6 +27,7 @@ FeasibleIndexParams make_params(const std::string& index, int trees, int checks,
   p.trees = trees;
   p.checks = checks;
   p.leaf_max_size = leaf_max_size;
+  p.principal_leaf_max_size = principal_leaf_max_size;
   return p;
 }
 
@@ -85,8 +86,9 @@ index: "kdtree" (default) -- one kd-tree searched exactly: recall 1.0,
        repeatable runs need save()/load().
 Immutable; queries are thread-safe and release the GIL.)doc")
       .def(py::init([](const py::handle& samples, const std::string& index, int trees, int checks,
-                       int leaf_max_size) {
-             const auto p = make_params(index, trees, checks, leaf_max_size);
+                       int leaf_max_size, int principal_leaf_max_size) {
+             const auto p =
+                 make_params(index, trees, checks, leaf_max_size, principal_leaf_max_size);
              py::array raw = py::array::ensure(samples);
              if (!raw || raw.ndim() != 2)
                throw py::value_error("samples: expected a 2-D array (N, dim), got " +
@@ -101,7 +103,8 @@ Immutable; queries are thread-safe and release the GIL.)doc")
              return FeasibleSpace(rows_view(a), p);
            }),
            py::arg("samples"), py::kw_only(), py::arg("index") = "kdtree", py::arg("trees") = 4,
-           py::arg("checks") = 128, py::arg("leaf_max_size") = 10)
+           py::arg("checks") = 128, py::arg("leaf_max_size") = 10,
+           py::arg("principal_leaf_max_size") = FeasibleIndexParams().principal_leaf_max_size)
       .def_property_readonly("dim", &FeasibleSpace::dim)
       .def_property_readonly("size", &FeasibleSpace::size)
       .def("__len__", &FeasibleSpace::size)
@@ -113,6 +116,11 @@ Immutable; queries are thread-safe and release the GIL.)doc")
           })
       .def_property_readonly("trees", [](const FeasibleSpace& fs) { return fs.params().trees; })
       .def_property_readonly("checks", [](const FeasibleSpace& fs) { return fs.params().checks; })
+      .def_property_readonly(
+          "principal_leaf_max_size",
+          [](const FeasibleSpace& fs) { return fs.params().principal_leaf_max_size; },
+          "leaf size of the principal-axes tree that answers k = 1 queries where the nearest "
+          "sample is unique (0: none; the answers are the main tree's either way)")
       .def_property_readonly(
           "samples", [](const FeasibleSpace& fs) { return RowMatrixXd(fs.samples()); },
           "Copy of the samples, (N, dim).")

@@ -2,6 +2,7 @@
 
 #include <omp.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
@@ -46,6 +47,8 @@ void check_params(const FeasibleIndexParams& p) {
     require(p.checks >= 1, "checks", "at least 1", std::to_string(p.checks));
   } else {
     require(p.leaf_max_size >= 1, "leaf_max_size", "at least 1", std::to_string(p.leaf_max_size));
+    require(p.principal_leaf_max_size >= 0, "principal_leaf_max_size", "at least 0 (0: none)",
+            std::to_string(p.principal_leaf_max_size));
   }
 }
 
@@ -136,6 +139,12 @@ struct FeasibleSpace::Impl {
   double max_abs = 0;  // largest |coordinate| of any sample
   std::unique_ptr<Index> index;
   flann::SearchParams search;
+  // The principal-axes tree (FeasibleIndexParams::principal_leaf_max_size):
+  // sample i is (s_i - mean) * axes, row i of `rotated`.
+  Eigen::VectorXd mean;
+  Eigen::MatrixXd axes;  // (dim, dim), columns = eigenvectors of the covariance
+  std::vector<double> rotated;
+  std::unique_ptr<flann::KDTreeSingleIndex<Distance>> principal;
 
   Impl(std::vector<double> samples, std::ptrdiff_t n, int d, const FeasibleIndexParams& p)
       : dim(d), size(n), params(p), data(std::move(samples)), columns(data.size()) {
@@ -157,6 +166,48 @@ struct FeasibleSpace::Impl {
                                      : p.checks);
     search.cores = 1;  // parallelism is ours (knn_batch), never FLANN's
   }
+
+  void build_principal() {
+    if (params.type != FeasibleIndexParams::Type::kKdTreeSingleExact ||
+        params.principal_leaf_max_size == 0 || size < 2)
+      return;
+    const Eigen::Map<const RowMatrixXd> s(data.data(), size, dim);
+    mean = s.colwise().mean().transpose();
+    const Eigen::MatrixXd centred = s.rowwise() - mean.transpose();
+    const Eigen::MatrixXd cov = centred.transpose() * centred / double(size);
+    // Widest axis first: FLANN's distances stop early once a partial sum over
+    // the first coordinates exceeds the best so far. Eigen's solver is compiled
+    // code (no kernel chosen at run time), and the answers do not depend on the
+    // axes anyway: only the speed does.
+    axes = Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(cov).eigenvectors().rowwise().reverse();
+    rotated.resize(data.size());
+    Eigen::Map<RowMatrixXd>(rotated.data(), size, dim) = centred * axes;
+    flann::Matrix<double> m(rotated.data(), size_t(size), size_t(dim));
+    principal = std::make_unique<flann::KDTreeSingleIndex<Distance>>(
+        m, flann::KDTreeSingleIndexParams(params.principal_leaf_max_size, /*reorder=*/true));
+    principal->buildIndex();
+  }
+
+  // The nearest sample by the principal-axes tree if it is unique: its two
+  // nearest differ by more than any rounding of the rotation could (squared
+  // distances carry ~1e-15 rad^2 of it here), else -1.
+  std::ptrdiff_t unique_nearest(const double* theta) const {
+    double q[kMaxStackDim];
+    for (int j = 0; j < dim; ++j) {
+      double v = 0;
+      for (int i = 0; i < dim; ++i) v += (theta[i] - mean[i]) * axes(i, j);
+      q[j] = v;
+    }
+    flann::KNNSimpleResultSet<double> result(2);
+    principal->findNeighbors(result, q, search);
+    size_t idx[2] = {0, 0};
+    double d2[2] = {0, 0};
+    result.copy(idx, d2, 2, /*sorted=*/true);
+    const double margin = 1e-9 * d2[0] + 1e-9 * (1.0 + max_abs * max_abs);
+    return d2[1] - d2[0] > margin ? std::ptrdiff_t(idx[0]) : -1;
+  }
+  static constexpr int kMaxStackDim = 64;
+  bool has_principal() const { return principal != nullptr && dim <= kMaxStackDim; }
 };
 
 FeasibleSpace::FeasibleSpace(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
@@ -184,6 +235,7 @@ FeasibleSpace::FeasibleSpace(const ConstRowMatrixRef& samples_rad,
   }
   auto impl = std::make_shared<Impl>(std::move(data), n, d, params);
   impl->index->buildIndex();
+  impl->build_principal();
   impl_ = std::move(impl);
 }
 
@@ -214,6 +266,18 @@ void FeasibleSpace::knn(const double* theta, int k, std::ptrdiff_t* indices, dou
   require(k >= 1 && k <= impl_->size, "k", "1 <= k <= " + std::to_string(impl_->size),
           std::to_string(k));
   require_finite_row(theta, impl_->dim, "theta");
+  if (k == 1 && impl_->has_principal()) {
+    const std::ptrdiff_t i = impl_->unique_nearest(theta);
+    if (i >= 0) {
+      indices[0] = i;
+      // The main tree's distance to the same sample, bit for bit: FLANN's
+      // functor on the same values (its reordered copy holds these).
+      if (dist2)
+        *dist2 = Distance()(theta, impl_->data.data() + size_t(i) * size_t(impl_->dim),
+                            size_t(impl_->dim));
+      return;
+    }
+  }
   // Small k (the NM inner loop asks k = 1) stays off the heap.
   constexpr int kStack = 32;
   size_t idx_stack[kStack];
@@ -439,6 +503,7 @@ FeasibleSpace FeasibleSpace::load(const std::string& path) {
   } catch (const std::exception& e) {
     throw std::invalid_argument("load: " + path + ": corrupt index (" + e.what() + ")");
   }
+  impl->build_principal();
   return FeasibleSpace(std::shared_ptr<const Impl>(std::move(impl)));
 }
 

@@ -167,6 +167,47 @@ TEST(FeasibleSpace, NearestSetTiesAndAnUnrepresentativeSubsample) {
   expect_nearest_sets(s, q, 1100);
 }
 
+// The principal-axes tree answers k = 1 queries only where the nearest sample
+// is unique; with ties (duplicates, midpoints of two samples on a coarse
+// grid) the main tree answers. Either way: the main tree's index and squared
+// distance, bit for bit, as with no second tree at all.
+TEST(FeasibleSpace, PrincipalAxesTreeGivesTheMainTreesAnswers) {
+  std::mt19937 rng(41);
+  RowMatrixXd s = random_samples(4000, 20, 40);
+  s = (s * 4).array().round() / 4;                                        // a grid: many ties
+  for (Eigen::Index i = 3000; i < 3300; ++i) s.row(i) = s.row(i - 3000);  // duplicates
+  std::vector<Eigen::VectorXd> queries;
+  std::uniform_int_distribution<int> pick(0, int(s.rows()) - 1);
+  std::normal_distribution<double> g(0.0, 1.0);
+  for (int i = 0; i < 300; ++i) {
+    const Eigen::VectorXd a = s.row(pick(rng)).transpose(), b = s.row(pick(rng)).transpose();
+    queries.push_back(a);            // a sample (or a duplicated one)
+    queries.push_back((a + b) / 2);  // exactly as far from a as from b
+    queries.push_back(a + (a - b));  // off the data, as NM^d asks
+    queries.push_back(a + 0.05 * Eigen::VectorXd::NullaryExpr(20, [&] { return g(rng); }));
+  }
+  FeasibleIndexParams none;
+  none.principal_leaf_max_size = 0;
+  const FeasibleSpace plain(s, none);
+  for (int leaf : {1, 10, 40}) {
+    FeasibleIndexParams p;
+    p.principal_leaf_max_size = leaf;
+    const FeasibleSpace fs(s, p);
+    for (size_t i = 0; i < queries.size(); ++i) {
+      double d = -1, d0 = -2;
+      const std::ptrdiff_t got = fs.nearest(queries[i].data(), &d);
+      ASSERT_EQ(got, plain.nearest(queries[i].data(), &d0)) << "leaf " << leaf << " query " << i;
+      ASSERT_EQ(d, d0) << "leaf " << leaf << " query " << i;
+      std::ptrdiff_t k1 = -1;
+      fs.knn(queries[i].data(), 1, &k1, nullptr);
+      ASSERT_EQ(k1, got);
+    }
+  }
+  // One sample only: no second tree needed.
+  const FeasibleSpace one(s.topRows(1));
+  EXPECT_EQ(one.nearest(queries[0].data()), 0);
+}
+
 TEST(FeasibleSpace, SaveLoadRoundTripKeepsAnswers) {
   const RowMatrixXd s = random_samples(3000, 20, 8);
   const RowMatrixXd q = random_samples(300, 20, 9);

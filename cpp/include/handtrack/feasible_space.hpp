@@ -32,6 +32,15 @@ struct FeasibleIndexParams {
   int trees = 4;           // kRandomizedKdTrees only
   int checks = 128;        // kRandomizedKdTrees only; leaves visited per query
   int leaf_max_size = 10;  // kKdTreeSingleExact only
+  // kKdTreeSingleExact only: k = 1 queries (nearest(), what NM^d asks) are
+  // first put to a second exact tree over the samples in their principal-axes
+  // frame (the eigenvectors of their covariance; distances are the same, and
+  // the tree then splits where the data spreads, so a query off the data
+  // visits several times fewer leaves). Its answer is taken where the nearest
+  // sample is unique by a margin far above rounding; otherwise (ties) the main
+  // tree answers, as it would alone. So the answers are the main tree's,
+  // always. Not saved: load() rebuilds it. 0: no second tree.
+  int principal_leaf_max_size = 40;
 
   static FeasibleIndexParams single_exact() { return {}; }
   static FeasibleIndexParams randomized(int trees, int checks) {
