@@ -196,8 +196,9 @@ class TrackerConfig:
     circle_tolerance_px: float = 0.25  # > 0: fewer points where the polygon stays this close
     # The search's silhouette XOR from every silhouette_row_step-th image row, times
     # the step (1: every row, the paper's). 2 halves the silhouette's cost for an
-    # estimate of the XOR (BENCHMARKS.md, Tracker, session 24); masks (the skin
-    # model's label, the polish's band, outputs) always use every row.
+    # estimate of the XOR (BENCHMARKS.md, Tracker, session 24). The output polish,
+    # whose silhouette term is 16x stronger, and the masks (the skin model's label,
+    # the polish's band, outputs) always use every row.
     silhouette_row_step: int = 1
     # "skin" (learned from frame 0), "mog2", or "skin_static": skin pixels that differ
     # from frame 0 by more than background_threshold grey levels in some channel (a

@@ -198,8 +198,8 @@ class Tracker:
             self._search_projector, config.likelihood_config()
         )
         self.evaluator = self._plain_evaluator  # the search's (clutter_likelihood may swap it)
-        self.polish_evaluator = (
-            _core.HandEvaluator(self._search_projector, config.polish_likelihood_config())
+        self.polish_evaluator = (  # every row: its silhouette term is the strong one
+            _core.HandEvaluator(self.projector, config.polish_likelihood_config())
             if config.polish_output
             else None
         )

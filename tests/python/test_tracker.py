@@ -194,7 +194,8 @@ def test_circle_points_reach_the_tracker_projector(sequence, feasible):
 
 def test_silhouette_row_step_reaches_the_search_not_the_masks(sequence, feasible):
     """silhouette_row_step sets the search's projector: its XOR is the step times the
-    count on the sampled rows. Masks (skin label, polish band, outputs) keep every row."""
+    count on the sampled rows. The output polish and the masks (skin label, polish band,
+    outputs) keep every row."""
     from handtrack.io import read_json
     from handtrack.tracker import Tracker
 
@@ -202,7 +203,9 @@ def test_silhouette_row_step_reaches_the_search_not_the_masks(sequence, feasible
     frame = cv2.imread(str(sorted((sequence / "frames").iterdir())[0]))
     state = np.asarray(read_json(sequence / "gt.json")["frames"][0]["state"])
     full = Tracker(ht.HandModel(), cam, TrackerConfig(), feasible, seed=0)
-    sparse = Tracker(ht.HandModel(), cam, TrackerConfig(silhouette_row_step=2), feasible, seed=0)
+    sparse = Tracker(
+        ht.HandModel(), cam, TrackerConfig(silhouette_row_step=2, polish_output=True), feasible, 0
+    )
     assert sparse.projector.config.silhouette_row_step == 1
     sil = np.asarray(sparse.projector.silhouette(state))
     np.testing.assert_array_equal(sil, full.projector.silhouette(state))
@@ -214,7 +217,9 @@ def test_silhouette_row_step_reaches_the_search_not_the_masks(sequence, feasible
     parts = sparse.evaluator.parts(obs, state)
     assert parts.xor_px == 2 * np.count_nonzero((fg ^ sil.astype(bool))[::2])
     assert parts.model_area_px == 2 * np.count_nonzero(sil[::2])
-    assert full.evaluator.parts(obs, state).xor_px == np.count_nonzero(fg ^ sil.astype(bool))
+    every_row = np.count_nonzero(fg ^ sil.astype(bool))
+    assert full.evaluator.parts(obs, state).xor_px == every_row
+    assert sparse.polish_evaluator.parts(obs, state).xor_px == every_row  # the strong term
     with pytest.raises(ValueError, match="silhouette_row_step"):
         TrackerConfig(silhouette_row_step=0).validate()
 
