@@ -139,6 +139,15 @@ class TrackerConfig:
     refine_step_trans_mm: float = 15.0
     refine_step_depth_mm: float = 40.0
     refine_step_finger_deg: float = 20.0
+    # Beyond the paper: a line search along the tracker's dominant error, a farther
+    # hand with straighter fingers (``depth_flexion_line``, BENCHMARKS.md, Tracker,
+    # session 24). After the refinement the best ``line_particles`` particles are
+    # scored at ``line_steps`` points each way along it, ``line_step`` apart (units of
+    # the direction: ~0.4 mm of depth and ~0.1-0.3 deg per finger flexion), and move
+    # to the best where it scores better. 0 = off.
+    line_particles: int = 0
+    line_steps: int = 6
+    line_step: float = 10.0
     # Beyond the paper: polish of the reported estimate (``polish_output``). The search's
     # likelihood keeps the silhouette term weak (sigma_s 0.025): with a strong one the
     # particles slide into a closer hand with more curled fingers that fills the same
@@ -369,6 +378,13 @@ class TrackerConfig:
             "finger_wide_simplices",
             '0 unless finger_simplex is "samples" (wide simplices draw samples of Psi)',
         )
+        check(
+            integer(self.line_particles) and 0 <= self.line_particles <= self.finger_simplices,
+            "line_particles",
+            "an integer in [0, finger_simplices] (0: no line search)",
+        )
+        check(integer(self.line_steps) and 1 <= self.line_steps <= 100, "line_steps", "in [1, 100]")
+        check(number(self.line_step) and 0 < self.line_step <= 1000, "line_step", "in (0, 1000]")
         check(
             integer(self.refine_particles) and 0 <= self.refine_particles <= self.finger_simplices,
             "refine_particles",

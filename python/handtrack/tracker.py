@@ -42,6 +42,23 @@ FINGERS = list(range(6, 26))
 ALL = list(range(26))
 DIGITS = [list(range(6 + 4 * d, 10 + 4 * d)) for d in range(5)]  # each digit's 4 angles
 
+# The tracker's dominant error (``line_particles``): the first principal direction of
+# (estimate - truth) over the 25 tracks of paper_one_pass on seeds 0-4 (48 % of the
+# error's variance; `python bench/error_anatomy.py --out OUT` prints it). Units: the
+# rotation (hand frame) in deg, the translation in mm, the finger angles in deg. Along
+# it the hand moves away from the camera and every finger straightens, which keeps
+# the hand's size in the image: a mode the alternating stages cannot leave.
+# fmt: off
+DEPTH_FLEXION_LINE = np.array([
+    0.131, -0.016, -0.001, 0.002, 0.059, 0.394,  # rotation x y z, translation x y z
+    -0.066, -0.101, -0.158, -0.282,              # thumb CMC flex / abd, MCP, IP
+    -0.290, 0.019, -0.189, -0.266,               # index MCP flex / abd, PIP, DIP
+    -0.319, 0.000, -0.107, -0.233,               # middle
+    -0.321, 0.018, -0.079, -0.210,               # ring
+    -0.307, 0.035, -0.183, -0.253,               # pinky
+])
+# fmt: on
+
 
 @dataclass
 class FrameEstimate:
@@ -643,6 +660,8 @@ class Tracker:
             previous = kp
         if c.refine_particles > 0:
             nfev += self._refine(obs, particles, log_w)
+        if c.line_particles > 0:
+            nfev += self._line_search(obs, particles, log_w)
         self.particles, self.log_weights = particles, log_w
         return nfev
 
@@ -660,6 +679,38 @@ class Tracker:
         particles[best[better]] = r["state"][better]
         log_w[best[better]] = r["log_likelihood"][better]
         return int(r["nfev"].sum())
+
+    def _line_search(self, obs, particles: np.ndarray, log_w: np.ndarray) -> int:
+        """``line_particles``: the best particles scored along DEPTH_FLEXION_LINE at
+        +-1..line_steps x line_step; each moves to its best point where that scores
+        better. Updates ``particles`` and ``log_w`` in place."""
+        c = self.config
+        best = np.argsort(-log_w, kind="stable")[: c.line_particles]
+        t = c.line_step * np.concatenate(
+            [-np.arange(c.line_steps, 0, -1), np.arange(1, c.line_steps + 1)]
+        )
+        d = DEPTH_FLEXION_LINE
+        for b in best:
+            states = np.repeat(particles[b][None], len(t), axis=0)
+            turn = Rotation.from_rotvec(np.radians(t[:, None] * d[None, :3]))
+            states[:, :3] = rotvecs_near(
+                Rotation.from_rotvec(particles[b, :3]) * turn, states[:, :3]
+            )
+            states[:, 3:6] += t[:, None] * d[3:6]
+            states[:, 6:] += np.radians(t[:, None] * d[6:])
+            states = clip_to_limits(states)
+            ll = _core.tracking_log_likelihood(
+                self.evaluator,
+                obs,
+                states,
+                c.hidden_samples,
+                self._hidden_log,
+                num_threads=c.threads,
+            )
+            j = int(np.argmax(ll))
+            if ll[j] > log_w[b]:
+                particles[b], log_w[b] = states[j], ll[j]
+        return len(best) * len(t)
 
     def _band(self, silhouette: np.ndarray, r: int) -> np.ndarray:
         """0/1 mask of the pixels within r px of a silhouette (all if r is 0)."""

@@ -565,6 +565,63 @@ def test_predicted_finger_simplices_draw_around_the_moved_theta(feasible):
         TrackerConfig(finger_simplex="principal", finger_predicted_simplices=1)
 
 
+def test_line_search_moves_the_best_particles_along_the_line(sequence, feasible):
+    """line_particles: the best particles are scored at +-1..line_steps x line_step along
+    DEPTH_FLEXION_LINE (farther, fingers straighter) and move to the best point where it
+    scores better; three steps back from a particle put three steps out is the truth.
+    Particles beyond the best line_particles, and those with no better point, stay."""
+    from handtrack import _core
+    from handtrack.io import read_json
+    from handtrack.tracker import DEPTH_FLEXION_LINE, Tracker
+
+    cam = ht.Camera.from_json(sequence / "camera.json")
+    frame = cv2.imread(str(sorted((sequence / "frames").iterdir())[0]))
+    truth = np.asarray(read_json(sequence / "gt.json")["frames"][0]["state"], dtype=float)
+    config = TrackerConfig(line_particles=1, line_steps=4, line_step=10.0)
+    tracker = Tracker(ht.HandModel(), cam, config, feasible, seed=0)
+    tracker.initialise(frame, truth)
+    obs = tracker.observe(frame)
+
+    def along(state, t):  # the line, re-derived: turn in the hand frame, then shift
+        out = state.copy()
+        turn = Rotation.from_rotvec(np.radians(t * DEPTH_FLEXION_LINE[:3]))
+        out[0:3] = (Rotation.from_rotvec(state[0:3]) * turn).as_rotvec()
+        out[3:6] += t * DEPTH_FLEXION_LINE[3:6]
+        out[6:] += np.radians(t * DEPTH_FLEXION_LINE[6:])
+        return np.clip(out, ht.DOF_LOWER, ht.DOF_UPPER)
+
+    def score(states):
+        return _core.tracking_log_likelihood(
+            tracker.evaluator, obs, states, config.hidden_samples, tracker._hidden_log
+        ).ravel()
+
+    out = along(truth, 30.0)
+    steps = [-40, -30, -20, -10, 10, 20, 30, 40]
+    line = np.stack([along(out, t) for t in steps])
+    np.testing.assert_allclose(line[1], truth, atol=1e-9)  # 30 - 30: back at the truth
+    far = truth.copy()
+    far[5] += 80.0  # scores far worse: not among the best line_particles
+    particles = np.stack([out, far])
+    log_w = score(particles)
+    assert log_w[0] > log_w[1]
+    line_ll = score(line)
+    assert line_ll.max() > log_w[0]  # the line holds a better point
+    before = particles.copy()
+    nfev = tracker._line_search(obs, particles, log_w)
+    assert nfev == 1 * 2 * 4
+    np.testing.assert_array_equal(particles[1], before[1])
+    np.testing.assert_allclose(particles[0], line[int(np.argmax(line_ll))], atol=1e-9)
+    np.testing.assert_allclose(log_w[0], line_ll.max(), rtol=0, atol=1e-9)
+    # A particle at the best point of its own line does not move.
+    at_best = np.stack([out])
+    w = score(at_best)
+    w[0] = line_ll.max() + 1e6  # nothing on its line scores better
+    tracker._line_search(obs, at_best, w)
+    np.testing.assert_array_equal(at_best[0], out)
+    with pytest.raises(ValueError, match="line_particles"):
+        TrackerConfig(line_particles=-1).validate()
+
+
 def test_tilted_finger_starts_turn_out_of_the_image_plane(feasible):
     """finger_tilt_simplices: the starts just before the predicted and wide ones turn
     by finger_tilt_deg about an axis in the camera's x-y plane through the hand's
