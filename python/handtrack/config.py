@@ -139,13 +139,15 @@ class TrackerConfig:
     refine_step_trans_mm: float = 15.0
     refine_step_depth_mm: float = 40.0
     refine_step_finger_deg: float = 20.0
-    # Beyond the paper: a line search along the tracker's dominant error, a farther
-    # hand with straighter fingers (``depth_flexion_line``, BENCHMARKS.md, Tracker,
-    # session 24). After the refinement the best ``line_particles`` particles are
-    # scored at ``line_steps`` points each way along it, ``line_step`` apart (units of
-    # the direction: ~0.4 mm of depth and ~0.1-0.3 deg per finger flexion), and move
-    # to the best where it scores better. 0 = off.
+    # Beyond the paper: line searches along the tracker's typical errors (the
+    # tracker's ERROR_DIRECTIONS; the first is a farther hand with straighter fingers;
+    # BENCHMARKS.md, Tracker, session 24). After the refinement the best
+    # ``line_particles`` particles are scored at ``line_steps`` points each way along
+    # each of the first ``line_directions`` directions, ``line_step`` apart (units of
+    # a direction: ~0.4 mm of depth and ~0.1-0.3 deg per finger flexion along the
+    # first), and move to the best point where it scores better. 0 = off.
     line_particles: int = 0
+    line_directions: int = 1
     line_steps: int = 6
     line_step: float = 10.0
     # Beyond the paper: polish of the reported estimate (``polish_output``). The search's
@@ -382,6 +384,11 @@ class TrackerConfig:
             integer(self.line_particles) and 0 <= self.line_particles <= self.finger_simplices,
             "line_particles",
             "an integer in [0, finger_simplices] (0: no line search)",
+        )
+        check(
+            integer(self.line_directions) and 1 <= self.line_directions <= 3,
+            "line_directions",
+            "an integer in [1, 3]",
         )
         check(integer(self.line_steps) and 1 <= self.line_steps <= 100, "line_steps", "in [1, 100]")
         check(number(self.line_step) and 0 < self.line_step <= 1000, "line_step", "in (0, 1000]")

@@ -24,6 +24,7 @@ One frame:
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -42,22 +43,37 @@ FINGERS = list(range(6, 26))
 ALL = list(range(26))
 DIGITS = [list(range(6 + 4 * d, 10 + 4 * d)) for d in range(5)]  # each digit's 4 angles
 
-# The tracker's dominant error (``line_particles``): the first principal direction of
-# (estimate - truth) over the 25 tracks of paper_one_pass on seeds 0-4 (48 % of the
-# error's variance; `python bench/error_anatomy.py --out OUT` prints it). Units: the
-# rotation (hand frame) in deg, the translation in mm, the finger angles in deg. Along
-# it the hand moves away from the camera and every finger straightens, which keeps
-# the hand's size in the image: a mode the alternating stages cannot leave.
+# The tracker's error directions (``line_particles``): the principal directions of
+# (estimate - truth) over the 25 tracks of paper_one_pass on seeds 0-4, the seeds the
+# configurations were tuned on (`python bench/error_anatomy.py --out OUT` prints the
+# first). Units: the rotation (hand frame) in deg, the translation in mm, the finger
+# angles in deg. The first (48 % of the error's variance) moves the hand away from the
+# camera and straightens every finger, which keeps the hand's size in the image: a mode
+# the alternating stages cannot leave. The second (17 %) flexes the MCP joints and
+# straightens the PIP joints; the third (9 %) turns the palm and moves the thumb.
 # fmt: off
-DEPTH_FLEXION_LINE = np.array([
-    0.131, -0.016, -0.001, 0.002, 0.059, 0.394,  # rotation x y z, translation x y z
-    -0.066, -0.101, -0.158, -0.282,              # thumb CMC flex / abd, MCP, IP
-    -0.290, 0.019, -0.189, -0.266,               # index MCP flex / abd, PIP, DIP
-    -0.319, 0.000, -0.107, -0.233,               # middle
-    -0.321, 0.018, -0.079, -0.210,               # ring
-    -0.307, 0.035, -0.183, -0.253,               # pinky
+ERROR_DIRECTIONS = np.array([
+    [0.131, -0.016, -0.001, 0.002, 0.059, 0.394,     # rotation x y z, translation x y z
+     -0.066, -0.101, -0.158, -0.282,                 # thumb CMC flex / abd, MCP, IP
+     -0.290, 0.019, -0.189, -0.266,                  # index MCP flex / abd, PIP, DIP
+     -0.319, 0.000, -0.107, -0.233,                  # middle
+     -0.321, 0.018, -0.079, -0.210,                  # ring
+     -0.307, 0.035, -0.183, -0.253],                 # pinky
+    [0.027, 0.048, 0.001, 0.008, -0.003, -0.010,
+     0.050, -0.030, -0.041, 0.029,
+     -0.252, 0.006, 0.325, 0.116,
+     -0.319, -0.007, 0.494, 0.162,
+     -0.308, 0.049, 0.451, 0.179,
+     -0.165, 0.052, 0.257, 0.083],
+    [-0.177, 0.194, -0.004, 0.002, -0.005, -0.133,
+     0.466, 0.106, -0.187, -0.445,
+     0.211, -0.018, -0.084, -0.257,
+     0.169, -0.040, 0.196, -0.163,
+     0.128, 0.124, 0.314, -0.080,
+     0.110, 0.200, 0.018, -0.225],
 ])
 # fmt: on
+DEPTH_FLEXION_LINE = ERROR_DIRECTIONS[0]
 
 
 @dataclass
@@ -681,16 +697,16 @@ class Tracker:
         return int(r["nfev"].sum())
 
     def _line_search(self, obs, particles: np.ndarray, log_w: np.ndarray) -> int:
-        """``line_particles``: the best particles scored along DEPTH_FLEXION_LINE at
-        +-1..line_steps x line_step; each moves to its best point where that scores
-        better. Updates ``particles`` and ``log_w`` in place."""
+        """``line_particles``: the best particles scored at +-1..line_steps x line_step
+        along each of the first ``line_directions`` ERROR_DIRECTIONS in turn; each moves
+        to its best point where that scores better. Updates ``particles`` and ``log_w``
+        in place."""
         c = self.config
         best = np.argsort(-log_w, kind="stable")[: c.line_particles]
         t = c.line_step * np.concatenate(
             [-np.arange(c.line_steps, 0, -1), np.arange(1, c.line_steps + 1)]
         )
-        d = DEPTH_FLEXION_LINE
-        for b in best:
+        for d, b in itertools.product(ERROR_DIRECTIONS[: c.line_directions], best):
             states = np.repeat(particles[b][None], len(t), axis=0)
             turn = Rotation.from_rotvec(np.radians(t[:, None] * d[None, :3]))
             states[:, :3] = rotvecs_near(
@@ -710,7 +726,7 @@ class Tracker:
             j = int(np.argmax(ll))
             if ll[j] > log_w[b]:
                 particles[b], log_w[b] = states[j], ll[j]
-        return len(best) * len(t)
+        return c.line_directions * len(best) * len(t)
 
     def _band(self, silhouette: np.ndarray, r: int) -> np.ndarray:
         """0/1 mask of the pixels within r px of a silhouette (all if r is 0)."""

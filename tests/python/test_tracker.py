@@ -620,6 +620,26 @@ def test_line_search_moves_the_best_particles_along_the_line(sequence, feasible)
     np.testing.assert_array_equal(at_best[0], out)
     with pytest.raises(ValueError, match="line_particles"):
         TrackerConfig(line_particles=-1).validate()
+    with pytest.raises(ValueError, match="line_directions"):
+        TrackerConfig(line_directions=4).validate()
+    # More directions: each scanned in turn, line_steps each way.
+    three = Tracker(
+        ht.HandModel(), cam, TrackerConfig(line_particles=1, line_directions=3), feasible
+    )
+    three.initialise(frame, truth)
+    assert three._line_search(obs, np.stack([out]), score(out[None])) == 3 * 2 * 6
+
+
+def test_error_directions_are_orthonormal():
+    """The line search's directions are principal directions (printed to 3 decimals):
+    orthonormal to that precision, the first moving the hand away from the camera."""
+    from handtrack.tracker import DEPTH_FLEXION_LINE, ERROR_DIRECTIONS
+
+    np.testing.assert_allclose(ERROR_DIRECTIONS @ ERROR_DIRECTIONS.T, np.eye(3), atol=5e-3)
+    assert DEPTH_FLEXION_LINE is ERROR_DIRECTIONS[0] or np.array_equal(
+        DEPTH_FLEXION_LINE, ERROR_DIRECTIONS[0]
+    )
+    assert DEPTH_FLEXION_LINE[5] > 0.3 and np.all(DEPTH_FLEXION_LINE[[10, 14, 18, 22]] < -0.2)
 
 
 def test_tilted_finger_starts_turn_out_of_the_image_plane(feasible):
