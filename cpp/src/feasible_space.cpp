@@ -189,8 +189,8 @@ struct FeasibleSpace::Impl {
   }
 
   // The nearest sample by the principal-axes tree if it is unique: its two
-  // nearest differ by more than any rounding of the rotation could (squared
-  // distances carry ~1e-15 rad^2 of it here), else -1.
+  // nearest differ by more than any rounding of the rotation could (it puts
+  // ~1e-15 max_abs^2 into a squared distance; the margin is 1e5x that), else -1.
   std::ptrdiff_t unique_nearest(const double* theta) const {
     double q[kMaxStackDim];
     for (int j = 0; j < dim; ++j) {

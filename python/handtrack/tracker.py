@@ -16,7 +16,10 @@ One frame:
   particles are drawn in proportion to weight^(1/T) (``weight_temperature``,
   30 by default; T = 1 is the paper);
   4. beyond the paper, off by default (``refine_particles``): continuous NM over
-     all 26 DOF from the best particles, kept where it scores better;
+     all 26 DOF from the best particles, kept where it scores better; then
+     (``line_particles``) the best particles scored along the tracker's typical
+     errors (ERROR_DIRECTIONS: a farther hand with straighter fingers first), moved
+     where that scores better;
   5. beyond the paper, off by default (``polish_output``): the reported estimate is
      polished under a likelihood with a stronger silhouette term (global pose, then
      digit by digit), on the foreground near the estimate; the particles never see it.
