@@ -145,7 +145,8 @@ class TrackerConfig:
     # ``line_particles`` particles are scored at ``line_steps`` points each way along
     # each of the first ``line_directions`` directions, ``line_step`` apart (units of
     # a direction: ~0.4 mm of depth and ~0.1-0.3 deg per finger flexion along the
-    # first), and move to the best point where it scores better. 0 = off.
+    # first), and move to the best point where it scores better. 0 = off; 2 in
+    # paper_one_pass.json (50 held-out tracks: 3.69 -> 3.49 px, better in 36).
     line_particles: int = 0
     line_directions: int = 1
     line_steps: int = 6
@@ -209,7 +210,8 @@ class TrackerConfig:
     # the step (1: every row, the paper's). 2 halves the silhouette's cost for an
     # estimate of the XOR (BENCHMARKS.md, Tracker, session 24). The output polish,
     # whose silhouette term is 16x stronger, and the masks (the skin model's label,
-    # the polish's band, outputs) always use every row.
+    # the polish's band, outputs) always use every row. 4 in paper_one_pass.json
+    # (~1.08x a frame; 50 held-out tracks: 3.69 -> 3.73 px, within the noise).
     silhouette_row_step: int = 1
     # "skin" (learned from frame 0), "mog2", or "skin_static": skin pixels that differ
     # from frame 0 by more than background_threshold grey levels in some channel (a
