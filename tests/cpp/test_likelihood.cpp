@@ -9,18 +9,13 @@
 
 #include "handtrack/image_cues.hpp"
 #include "handtrack/likelihood.hpp"
+#include "test_inputs.hpp"
 
 using namespace handtrack;
 
 namespace {
 
-cv::Mat random_mask(int rows, int cols, double p, std::mt19937& rng) {
-  std::bernoulli_distribution on(p);
-  cv::Mat m(rows, cols, CV_8U);
-  for (int y = 0; y < rows; ++y)
-    for (int x = 0; x < cols; ++x) m.at<uint8_t>(y, x) = on(rng) ? 1 : 0;
-  return m;
-}
+using test_inputs::random_mask;
 
 // The formula written out with no precomputed table and no padding:
 // p_k = 1 + 1/(√(2π) σ q λ) Σ_{s: edge at round(x + s n)} exp(-s² / 2σ²).

@@ -15,24 +15,17 @@
 #include "handtrack/likelihood.hpp"
 #include "handtrack/projection.hpp"
 #include "random_states.hpp"
+#include "test_inputs.hpp"
 
 using namespace handtrack;
 
 namespace {
 
+using test_inputs::camera;
+using test_inputs::random_mask;
 using test_states::random_fingers;
 using test_states::random_global;
 using test_states::State;
-
-Camera camera() { return Camera(320, 240, 300, 300, 159.5, 119.5); }
-
-cv::Mat random_mask(int h, int w, double p, std::mt19937& rng) {
-  std::bernoulli_distribution on(p);
-  cv::Mat m(h, w, CV_8U);
-  for (int y = 0; y < h; ++y)
-    for (int x = 0; x < w; ++x) m.at<uint8_t>(y, x) = on(rng);
-  return m;
-}
 
 // The spans of `all` on the rows y % step == 0.
 Silhouette every_nth_row(const Silhouette& all, int step) {

@@ -18,16 +18,16 @@
 #include "handtrack/projection.hpp"
 #include "handtrack/state.hpp"
 #include "random_states.hpp"
+#include "test_inputs.hpp"
 
 using namespace handtrack;
 
 namespace {
 
+using test_inputs::camera;
 using test_states::random_fingers;
 using test_states::random_global;
 using test_states::State;
-
-Camera camera() { return Camera(320, 240, 300, 300, 159.5, 119.5); }
 
 // Finger searches: groups of states that share a global pose, with now and
 // then a state of another pose in between (a miss that must not leave the
