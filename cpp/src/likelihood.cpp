@@ -266,14 +266,10 @@ XorArea xor_area(const Observation& obs, const RowSpan* spans, int count, int ro
   return {row_step * (foreground + model - 2 * inside), row_step * model};
 }
 
-void require_row_step(int row_step) {
-  require(row_step >= 1 && row_step <= kMaxSilhouetteRowStep, "row_step", "an integer in [1, 8]",
-          std::to_string(row_step));
-}
 }  // namespace
 
 int64_t xor_count(const Observation& obs, const RowSpan* spans, int count, int row_step) {
-  require_row_step(row_step);
+  require_row_step(row_step, "row_step");
   return xor_area(obs, spans, count, row_step).xor_px;
 }
 
@@ -297,7 +293,7 @@ double silhouette_log_from_xor(const Observation& obs, int64_t xor_px, int64_t m
 
 double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, int count,
                                  const LikelihoodModel& model, int row_step) {
-  require_row_step(row_step);
+  require_row_step(row_step, "row_step");
   const XorArea area = xor_area(obs, spans, count, row_step);
   return silhouette_log_from_xor(obs, area.xor_px, area.model_px, model);
 }

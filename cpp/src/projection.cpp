@@ -507,8 +507,7 @@ void ProjectionConfig::validate() const {
   require(std::isfinite(occlusion_tolerance_mm) && occlusion_tolerance_mm >= 0,
           "occlusion_tolerance_mm", "a non-negative distance",
           std::to_string(occlusion_tolerance_mm));
-  require(silhouette_row_step >= 1 && silhouette_row_step <= kMaxSilhouetteRowStep,
-          "silhouette_row_step", "an integer in [1, 8]", std::to_string(silhouette_row_step));
+  require_row_step(silhouette_row_step, "silhouette_row_step");
 }
 
 Projector::Projector(const HandModel& model, const Camera& camera, const ProjectionConfig& config)

@@ -5,7 +5,10 @@
 
 #include <atomic>
 #include <cstdint>
+#include <string>
 #include <vector>
+
+#include "handtrack/error.hpp"
 
 namespace handtrack {
 
@@ -47,5 +50,10 @@ using Silhouette = std::vector<RowSpan>;
 // The most rows a silhouette may skip between sampled ones
 // (ProjectionConfig::silhouette_row_step, the likelihood's row_step).
 constexpr int kMaxSilhouetteRowStep = 8;
+// Throws std::invalid_argument naming `name` unless 1 <= step <= kMaxSilhouetteRowStep.
+inline void require_row_step(int step, const std::string& name) {
+  require(step >= 1 && step <= kMaxSilhouetteRowStep, name, "an integer in [1, 8]",
+          std::to_string(step));
+}
 
 }  // namespace handtrack
