@@ -21,6 +21,7 @@ and, per method, the spread (standard deviation) of the per-seed means.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import shutil
@@ -32,7 +33,7 @@ import numpy as np
 from handtrack.config import TrackerConfig
 from handtrack.metrics import evaluate_track
 from handtrack.pipeline import load_feasible_space, track
-from handtrack.synth import make_sequence
+from handtrack.synth import FingerSource, finger_source, make_sequence
 
 METHODS = {
     "mcnm": {},  # the paper's configuration: 30 finger + 10 global simplices, NM^d -> NM^c
@@ -47,20 +48,42 @@ SEQUENCES = ["paper", "palm_rotation", "fast_fingers", "fist", "approach_retreat
 CLUTTER_SEEDS = [3, 6, 9, 35, 53, 68, 89, 97]
 
 
-def rendered_sequence(out: Path, name: str, frames: int, seed: int) -> Path:
-    """out/sequences/NAME_FRAMES[_sSEED], rendered on first use. Seed 0 keeps the folder
-    name of single-seed runs, so their renderings are reused.
+@functools.cache
+def finger_motion(kind: str = "auto", data_dir: str | None = None) -> FingerSource:
+    """The finger motion the renderings are made from (``synth.finger_source``): the
+    glove recordings in ``data_dir`` (default: those next to a development checkout),
+    or the built-in generator. Loaded once per process."""
+    return finger_source(data_dir, kind)
+
+
+def rendered_sequence(
+    out: Path, name: str, frames: int, seed: int, source: FingerSource | None = None
+) -> Path:
+    """out/sequences/NAME_FRAMES[_sSEED][_synthetic], rendered on first use from
+    ``source`` (default ``finger_motion()``). Seed 0 keeps the folder name of single-seed
+    runs, so their renderings are reused. Finger motion from the built-in generator gets
+    its own folders: a rendering is reused only if gt.json names the same source, since
+    a snapshot installed outside the checkout once found no recordings, fell back to the
+    generator and measured a different pose distribution under the glove folders' names
+    (BENCHMARKS.md, Tracker, session 25).
 
     Rendered into a folder of this process's own and renamed into place: two benchmark
     runs sharing the folder used to render the same sequence at once, and the second
     deleted the frames the first was reading (a track of garbage, measured as lost)."""
-    suffix = "" if seed == 0 else f"_s{seed}"
+    source = source if source is not None else finger_motion()
+    suffix = ("" if seed == 0 else f"_s{seed}") + ("_synthetic" if source.samples is None else "")
     seq = out / "sequences" / f"{name}_{frames}{suffix}"
     if (seq / "gt.json").exists():  # gt.json is written last: the folder is complete
+        made_from = json.loads((seq / "gt.json").read_text()).get("finger_source")
+        if made_from != source.name:
+            raise ValueError(
+                f"{seq} was rendered from {made_from!r} finger motion, not {source.name!r}: "
+                "delete it or use another --out"
+            )
         return seq
     tmp = seq.with_name(f".{seq.name}.{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
-    make_sequence(name, tmp, n_frames=frames, seed=seed)
+    make_sequence(name, tmp, n_frames=frames, seed=seed, source=source)
     if not (seq / "gt.json").exists():
         shutil.rmtree(seq, ignore_errors=True)  # what an interrupted render left
         try:
@@ -87,18 +110,28 @@ def main() -> None:
         help=f"the paper-like sequence of seeds {CLUTTER_SEEDS} (skin-coloured clutter; "
         "overrides --sequences and --seeds)",
     )
+    ap.add_argument(
+        "--fingers",
+        choices=["auto", "glove", "synthetic"],
+        default="auto",
+        help="finger motion of the renderings: the glove recordings of --config's glove_data\n"
+        "(else those next to the checkout) if found (auto, with a warning if not), required\n"
+        "(glove), or the built-in generator (synthetic, folders named *_synthetic)",
+    )
     args = ap.parse_args()
     if args.clutter_set:
         args.sequences, args.seeds = ["paper"], CLUTTER_SEEDS
     base = json.loads(args.config.read_text()) if args.config else {}
     args.out.mkdir(parents=True, exist_ok=True)
     feasible = load_feasible_space(TrackerConfig(**base), seed=args.seed)  # its glove_data, ...
+    source = finger_motion(args.fingers, base.get("glove_data"))
+    print(f"finger motion: {source.name}", flush=True)
     seeds = args.seeds or [args.seed]
     rows = {m: [] for m in args.methods}
     for seed in seeds:
         for name in args.sequences:
-            seq = rendered_sequence(args.out, name, args.frames, seed)
-            suffix = "" if seed == 0 else f"_s{seed}"  # the result files carry the folder's suffix
+            seq = rendered_sequence(args.out, name, args.frames, seed, source)
+            suffix = seq.name[len(f"{name}_{args.frames}") :]  # result files carry the folder's
             camera = ht.Camera.from_json(seq / "camera.json")
             for method in args.methods:
                 config = TrackerConfig(**{**base, **METHODS[method]})
@@ -135,7 +168,12 @@ def main() -> None:
         f"{'method':14s} {'px':>7s} {'mm':>7s} {'deg':>6s} {'lost %':>7s} {'s/frame':>8s}"
         f" {'frames/s':>8s} {'evals/frame':>11s}"
     )
-    figures = {"frames_per_sequence": args.frames, "sequences": args.sequences, "seeds": seeds}
+    figures = {
+        "frames_per_sequence": args.frames,
+        "sequences": args.sequences,
+        "seeds": seeds,
+        "finger_source": source.name,
+    }
     for method, rs in rows.items():
         px = float(np.mean([r["mean_px"] for r in rs]))
         mm = float(np.mean([r["mean_mm"] for r in rs]))
@@ -185,4 +223,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except ValueError as e:  # bad input (a config, a stale rendering): the message, not a trace
+        raise SystemExit(f"paper_table: {e}") from None

@@ -163,13 +163,16 @@ def finger_source(data_dir=None, kind: str = "auto") -> FingerSource:
     if root is None:
         if kind == "glove":
             raise ValueError("finger source: no glove data directory found; pass --data-dir")
+        # A warning, not a note: renderings from the generator measure another pose
+        # distribution than the recordings' (BENCHMARKS.md, Tracker, session 25).
+        log.warning("no glove data directory found; synthetic finger motion")
         return FingerSource()
     try:
         theta, _ = glove.load_feasible_samples(root, sources=["west_hogan"])
     except (ValueError, OSError) as e:
         if kind == "glove":
             raise ValueError(f"finger source: {e}") from None
-        log.info("no usable glove recordings (%s); synthetic finger motion", e)
+        log.warning("no usable glove recordings (%s); synthetic finger motion", e)
         return FingerSource()
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 2 or theta.shape[1] != 20 or len(theta) < 100:

@@ -18,24 +18,24 @@ def test_paper_table_over_two_seeds(tmp_path):
     run = subprocess.run(
         [sys.executable, str(REPO / "bench" / "paper_table.py"), "--frames", "3"]
         + ["--sequences", "paper", "--methods", "condensation", "--seeds", "0", "1"]
-        + ["--out", str(out), "--config", str(cfg)],
+        + ["--out", str(out), "--config", str(cfg), "--fingers", "synthetic"],
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert run.returncode == 0, run.stderr[-2000:]
     figures = json.loads(run.stdout.strip().splitlines()[-1])
-    assert figures["seeds"] == [0, 1]
+    assert figures["seeds"] == [0, 1] and figures["finger_source"] == "synthetic"
     assert len(figures["condensation_paper_lost_frames_per_seed"]) == 2
     assert (
         figures["condensation_paper_lost_frames_per_seed"][0]
         == (figures["condensation_paper_lost_frames"])
     )
     per_seed = []
-    for name in ("paper_condensation.json", "paper_s1_condensation.json"):
+    for name in ("paper_synthetic_condensation.json", "paper_s1_synthetic_condensation.json"):
         frames = json.loads((out / name).read_text())["frames"]
         assert len(frames) == 3
-    for seq in ("paper_3", "paper_3_s1"):
+    for seq in ("paper_3_synthetic", "paper_3_s1_synthetic"):
         gt = json.loads((out / "sequences" / seq / "gt.json").read_text())
         per_seed.append(np.array(gt["frames"][1]["keypoints_2d_px"]))
     assert not np.allclose(per_seed[0], per_seed[1])  # each seed renders its own sequence
@@ -73,7 +73,8 @@ def test_clutter_set_names_the_clutter_heavy_renderings(tmp_path):
     run = subprocess.run(
         [sys.executable, str(REPO / "bench" / "paper_table.py"), "--frames", "2"]
         + ["--sequences", "fist", "--seeds", "0", "--methods", "condensation"]
-        + ["--clutter-set", "--out", str(tmp_path / "t"), "--config", str(cfg)],
+        + ["--clutter-set", "--out", str(tmp_path / "t"), "--config", str(cfg)]
+        + ["--fingers", "synthetic"],
         capture_output=True,
         text=True,
         timeout=600,
@@ -83,7 +84,7 @@ def test_clutter_set_names_the_clutter_heavy_renderings(tmp_path):
     assert figures["sequences"] == ["paper"]
     assert figures["seeds"] == [3, 6, 9, 35, 53, 68, 89, 97]
     rendered = sorted(p.name for p in (tmp_path / "t" / "sequences").iterdir())
-    assert rendered == sorted(f"paper_2_s{s}" for s in figures["seeds"])
+    assert rendered == sorted(f"paper_2_s{s}_synthetic" for s in figures["seeds"])
 
 
 def test_concurrent_runs_do_not_render_over_each_others_frames(tmp_path):
@@ -95,8 +96,9 @@ def test_concurrent_runs_do_not_render_over_each_others_frames(tmp_path):
     test checks the mechanism itself.)"""
     code = (
         "import sys; sys.path.insert(0, sys.argv[1]); from pathlib import Path;"
-        "from paper_table import rendered_sequence;"
-        "import cv2, hashlib; seq = rendered_sequence(Path(sys.argv[2]), 'paper', 12, 5);"
+        "from paper_table import finger_motion, rendered_sequence;"
+        "import cv2, hashlib; seq = rendered_sequence(Path(sys.argv[2]), 'paper', 12, 5,"
+        " finger_motion('synthetic'));"
         "frames = sorted((seq / 'frames').iterdir()); h = hashlib.sha256();"
         "[h.update(cv2.imread(str(f)).tobytes()) for f in frames];"
         "print(len(frames), h.hexdigest())"
@@ -125,8 +127,8 @@ def test_concurrent_runs_do_not_render_over_each_others_frames(tmp_path):
         text=True,
     ).stdout.strip()
     assert ref_out.startswith("12 ") and seen == [ref_out] * 4, (seen, ref_out)
-    seq, ref = shared / "sequences" / "paper_12_s5", alone / "sequences" / "paper_12_s5"
-    assert sorted(p.name for p in (shared / "sequences").iterdir()) == ["paper_12_s5"]
+    seq, ref = (d / "sequences" / "paper_12_s5_synthetic" for d in (shared, alone))
+    assert sorted(p.name for p in (shared / "sequences").iterdir()) == ["paper_12_s5_synthetic"]
     for f in sorted((ref / "frames").iterdir()):
         assert (seq / "frames" / f.name).read_bytes() == f.read_bytes(), f.name
     assert (seq / "gt.json").read_text() == (ref / "gt.json").read_text()
@@ -151,7 +153,7 @@ def test_a_sequence_is_never_rendered_where_a_run_may_read_it(tmp_path, monkeypa
     finally:
         sys.path.remove(str(REPO / "bench"))
     real, seen = paper_table.make_sequence, []
-    final = tmp_path / "sequences" / "paper_4_s2"
+    final = tmp_path / "sequences" / "paper_4_s2_synthetic"
 
     def spy(name, out_dir, **kw):
         assert not final.exists()  # nothing to read before the rename
@@ -159,7 +161,56 @@ def test_a_sequence_is_never_rendered_where_a_run_may_read_it(tmp_path, monkeypa
         return real(name, out_dir, **kw)
 
     monkeypatch.setattr(paper_table, "make_sequence", spy)
-    seq = paper_table.rendered_sequence(tmp_path, "paper", 4, 2)
+    seq = paper_table.rendered_sequence(
+        tmp_path, "paper", 4, 2, paper_table.finger_motion("synthetic")
+    )
     assert seq == final and len(seen) == 1 and seen[0] != final
     assert seen[0].parent == final.parent and not seen[0].exists()
     assert (seq / "gt.json").exists() and len(list((seq / "frames").iterdir())) == 4
+
+
+def _paper_table(*args):
+    return subprocess.run(
+        [sys.executable, str(REPO / "bench" / "paper_table.py"), "--frames", "2"]
+        + ["--sequences", "paper", "--methods", "condensation", *args],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def test_a_rendering_of_other_finger_motion_is_refused(tmp_path):
+    """A snapshot installed outside the checkout found no recordings and rendered seeds
+    20-24 from the generator under the glove folders' names (session 25). Now the
+    generator's renderings have folders of their own, and a folder whose gt.json names
+    another finger source is refused by name instead of being tracked."""
+    cfg = tmp_path / "light.json"
+    cfg.write_text(json.dumps({"condensation_particles": 50, "threads": 1}))
+    common = ["--out", str(tmp_path / "t"), "--config", str(cfg), "--fingers", "synthetic"]
+    first = _paper_table(*common)
+    assert first.returncode == 0, first.stderr[-2000:]
+    assert "finger motion: synthetic" in first.stdout
+    gt_path = tmp_path / "t" / "sequences" / "paper_2_synthetic" / "gt.json"
+    gt = json.loads(gt_path.read_text())
+    assert gt["finger_source"] == "synthetic"
+    gt["finger_source"] = "west_hogan"
+    gt_path.write_text(json.dumps(gt))
+    second = _paper_table(*common)
+    assert second.returncode != 0
+    assert "paper_2_synthetic was rendered from 'west_hogan'" in second.stderr, second.stderr
+    assert "Traceback" not in second.stderr
+
+
+def test_glove_fingers_come_from_the_configs_glove_data(tmp_path, shared_data):
+    """--fingers glove renders from the recordings of --config's glove_data, into the
+    folders without a suffix, and says so."""
+    cfg = tmp_path / "light.json"
+    cfg.write_text(
+        json.dumps({"condensation_particles": 50, "threads": 1, "glove_data": str(shared_data)})
+    )
+    run = _paper_table("--out", str(tmp_path / "t"), "--config", str(cfg), "--fingers", "glove")
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "finger motion: west_hogan" in run.stdout
+    gt = json.loads((tmp_path / "t" / "sequences" / "paper_2" / "gt.json").read_text())
+    assert gt["finger_source"] == "west_hogan"
+    assert json.loads(run.stdout.strip().splitlines()[-1])["finger_source"] == "west_hogan"
