@@ -146,7 +146,11 @@ class TrackerConfig:
     # each of the first ``line_directions`` directions, ``line_step`` apart (units of
     # a direction: ~0.4 mm of depth and ~0.1-0.3 deg per finger flexion along the
     # first), and move to the best point where it scores better. 0 = off; 2 in
-    # paper_one_pass.json (50 held-out tracks: 3.69 -> 3.49 px, better in 36).
+    # paper_one_pass.json (50 held-out tracks: 3.69 -> 3.49 px, better in 36). There
+    # it pairs with "likelihood": {"edge_inset_px": 0.5}, under which the likelihood
+    # peaks at the true depth: the line search then moves particles towards the truth
+    # rather than towards the edge term's farther hand (110 tracks: 3.44 -> 3.34 px,
+    # better in 67, the mean within the noise; BENCHMARKS.md, Tracker, session 25).
     line_particles: int = 0
     line_directions: int = 1
     line_steps: int = 6

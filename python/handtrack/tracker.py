@@ -54,6 +54,9 @@ DIGITS = [list(range(6 + 4 * d, 10 + 4 * d)) for d in range(5)]  # each digit's 
 # camera and straightens every finger, which keeps the hand's size in the image: a mode
 # the alternating stages cannot leave. The second (17 %) flexes the MCP joints and
 # straightens the PIP joints; the third (9 %) turns the palm and moves the thumb.
+# Learned with the paper's edge term (edge_inset_px 0). With paper_one_pass.json's 0.5
+# the first direction of the remaining error is within 31 deg of the first (cosine
+# 0.85), with less depth in it (BENCHMARKS.md, Tracker, session 25).
 # fmt: off
 ERROR_DIRECTIONS = np.array([
     [0.131, -0.016, -0.001, 0.002, 0.059, 0.394,     # rotation x y z, translation x y z
