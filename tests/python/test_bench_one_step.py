@@ -51,4 +51,8 @@ def test_one_step_from_ground_truth(tmp_path):
             assert 0 < figures[f"{key}_mean_px"] < 4.0, figures
             assert figures[f"{key}_median_px"] <= figures[f"{key}_max_px"]
             assert figures[f"{key}_evals_per_frame"] > 0
-    assert (tmp_path / "t" / "sequences" / "paper_7" / "gt.json").exists()
+    # One rendering, from the recordings next to the checkout if there are any, else
+    # from the generator (in a folder of its own: paper_table.rendered_sequence).
+    (seq,) = (tmp_path / "t" / "sequences").iterdir()
+    source = json.loads((seq / "gt.json").read_text())["finger_source"]
+    assert seq.name == ("paper_7_synthetic" if source == "synthetic" else "paper_7"), source
