@@ -149,8 +149,9 @@ class TrackerConfig:
     # paper_one_pass.json (50 held-out tracks: 3.69 -> 3.49 px, better in 36). There
     # it pairs with "likelihood": {"edge_inset_px": 0.5}, under which the likelihood
     # peaks at the true depth: the line search then moves particles towards the truth
-    # rather than towards the edge term's farther hand (110 tracks: 3.44 -> 3.34 px,
-    # better in 67, the mean within the noise; BENCHMARKS.md, Tracker, session 25).
+    # rather than towards the edge term's farther hand (on tracks that are not
+    # clutter-heavy, see clutter_reference; 110 tracks: 3.44 -> 3.24 px, better in 66;
+    # BENCHMARKS.md, Tracker, session 25).
     line_particles: int = 0
     line_directions: int = 1
     line_steps: int = 6
@@ -251,6 +252,14 @@ class TrackerConfig:
     # recovered: paper 6 10.85 -> 4.66, paper 97 15.33 -> 3.28 px); BENCHMARKS.md,
     # session 18. Clean tracks are unchanged by construction.
     clutter_likelihood: dict = field(default_factory=dict)
+    # What such a clutter-heavy track divides the XOR by: "estimate" (the last
+    # estimate's model area, as above) or "foreground" (|F|, as a clean track does).
+    # paper_one_pass.json: {"edge_inset_px": 0} with "foreground", so that a clutter-
+    # heavy track searches under the paper's edge term, exactly as without the inset:
+    # on the 12 such tracks measured the inset was worse in 10 (BENCHMARKS.md, Tracker,
+    # session 25). With "estimate" and the default silhouette term (not the linear one
+    # above) a foreground 3x the hand's area pulls the hand off within frames.
+    clutter_reference: str = "estimate"
     # LikelihoodConfig fields, over TRACKER_LIKELIHOOD_DEFAULTS (a field left out keeps
     # the tracker's default, not LikelihoodConfig's).
     likelihood: dict = field(default_factory=lambda: dict(TRACKER_LIKELIHOOD_DEFAULTS))
@@ -306,6 +315,11 @@ class TrackerConfig:
         check(
             self.silhouette_reference in ("foreground", "estimate"),
             "silhouette_reference",
+            "'foreground' or 'estimate'",
+        )
+        check(
+            self.clutter_reference in ("foreground", "estimate"),
+            "clutter_reference",
             "'foreground' or 'estimate'",
         )
         check(

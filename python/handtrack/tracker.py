@@ -306,7 +306,10 @@ class Tracker:
             ] = 1
             fg = fg * roi
         obs = _core.Observation.from_frame(frame, foreground=fg, config=self.cues)
-        by_estimate = self.config.silhouette_reference == "estimate" or self.clutter_active
+        c = self.config
+        by_estimate = c.silhouette_reference == "estimate" or (
+            self.clutter_active and c.clutter_reference == "estimate"
+        )
         if by_estimate and self.history:
             obs.reference_area_px = max(
                 self.evaluator.parts(obs, self.history[-1]).model_area_px, 1

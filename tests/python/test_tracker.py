@@ -1065,6 +1065,47 @@ def test_clutter_likelihood_applies_only_where_frame_0_is_mostly_clutter(
         assert p.silhouette_log == pytest.approx(expected, rel=1e-12)
 
 
+def test_clutter_reference_foreground_keeps_a_clutter_track_on_the_plain_search(
+    sequence, clean_sequence, feasible
+):
+    """paper_one_pass.json's pairing: the edge inset everywhere, but clutter_likelihood
+    {"edge_inset_px": 0} with clutter_reference "foreground". A clutter-heavy track (the
+    ``sequence`` fixture) then tracks exactly as without the inset, frame for frame;
+    a clean one searches under the inset."""
+    import cv2
+    from handtrack.tracker import Tracker
+
+    light = {"finger_simplices": 6, "global_simplices": 3, "max_iter_discrete": 5}
+    light |= {"max_iter_continuous": 5, "max_iter_global": 5, "threads": 1}
+    hybrid = TrackerConfig(
+        **light,
+        likelihood={"edge_inset_px": 0.5},
+        clutter_likelihood={"edge_inset_px": 0.0},
+        clutter_reference="foreground",
+    )
+    with pytest.raises(ValueError, match="clutter_reference"):
+        TrackerConfig(clutter_reference="area")
+    for seq, clutter in ((sequence, True), (clean_sequence, False)):
+        cam, gt, model, paths = load_sequence(seq)
+        frames = [cv2.imread(str(f)) for f in paths[:4]]
+        state0 = np.asarray(gt["frames"][0]["state"])
+        a = Tracker(model, cam, hybrid, feasible, seed=1)
+        a.initialise(frames[0], state0)
+        b = Tracker(model, cam, TrackerConfig(**light), feasible, seed=1)
+        b.initialise(frames[0], state0)
+        assert a.clutter_active is clutter and not b.clutter_active
+        # The edge term with the inset (clean) or without it (clutter), as b's.
+        obs = b.observe(frames[1])
+        edge = [t.evaluator.parts(obs, state0).edge_log for t in (a, b)]
+        assert (edge[0] == edge[1]) is clutter, edge
+        if not clutter:
+            continue
+        for frame in frames[1:]:
+            assert a.observe(frame).reference_area_px == 0.0  # the foreground's |F|
+            ea, eb = a.step(frame), b.step(frame)
+            assert np.array_equal(ea.state, eb.state) and ea.nfev == eb.nfev
+
+
 def test_skin_static_foreground_drops_the_clutter_frame_0_showed(sequence, feasible):
     """foreground "skin_static": skin pixels that match frame 0 (every channel within
     background_threshold) are dropped, except near the initial silhouette, where frame 0
