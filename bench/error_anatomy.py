@@ -14,7 +14,7 @@ Reads the result files that `bench/paper_table.py --seeds ... --out OUT` wrote
 - the ground truth's distance from Psi (how far the poses lie from every glove sample);
 - the principal directions of (estimate - truth) over all frames (rotation in the
   hand frame in deg, translation in mm, finger angles in deg): the first is the
-  tracker's DEPTH_FLEXION_LINE (`line_particles`) when OUT holds the tracks of the
+  tracker's ERROR_DIRECTIONS[0] (`line_particles`) when OUT holds the tracks of the
   seeds it was learned on (paper_one_pass, seeds 0-4).
 
     python bench/error_anatomy.py --out bench/out/paper_table [--method mcnm]

@@ -79,7 +79,6 @@ ERROR_DIRECTIONS = np.array([
      0.110, 0.200, 0.018, -0.225],
 ])
 # fmt: on
-DEPTH_FLEXION_LINE = ERROR_DIRECTIONS[0]
 
 
 @dataclass

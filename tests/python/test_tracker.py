@@ -567,12 +567,12 @@ def test_predicted_finger_simplices_draw_around_the_moved_theta(feasible):
 
 def test_line_search_moves_the_best_particles_along_the_line(sequence, feasible):
     """line_particles: the best particles are scored at +-1..line_steps x line_step along
-    DEPTH_FLEXION_LINE (farther, fingers straighter) and move to the best point where it
+    ERROR_DIRECTIONS[0] (farther, fingers straighter) and move to the best point where it
     scores better; three steps back from a particle put three steps out is the truth.
     Particles beyond the best line_particles, and those with no better point, stay."""
     from handtrack import _core
     from handtrack.io import read_json
-    from handtrack.tracker import DEPTH_FLEXION_LINE, Tracker
+    from handtrack.tracker import ERROR_DIRECTIONS, Tracker
 
     cam = ht.Camera.from_json(sequence / "camera.json")
     frame = cv2.imread(str(sorted((sequence / "frames").iterdir())[0]))
@@ -583,11 +583,12 @@ def test_line_search_moves_the_best_particles_along_the_line(sequence, feasible)
     obs = tracker.observe(frame)
 
     def along(state, t):  # the line, re-derived: turn in the hand frame, then shift
+        d = ERROR_DIRECTIONS[0]
         out = state.copy()
-        turn = Rotation.from_rotvec(np.radians(t * DEPTH_FLEXION_LINE[:3]))
+        turn = Rotation.from_rotvec(np.radians(t * d[:3]))
         out[0:3] = (Rotation.from_rotvec(state[0:3]) * turn).as_rotvec()
-        out[3:6] += t * DEPTH_FLEXION_LINE[3:6]
-        out[6:] += np.radians(t * DEPTH_FLEXION_LINE[6:])
+        out[3:6] += t * d[3:6]
+        out[6:] += np.radians(t * d[6:])
         return np.clip(out, ht.DOF_LOWER, ht.DOF_UPPER)
 
     def score(states):
@@ -633,13 +634,11 @@ def test_line_search_moves_the_best_particles_along_the_line(sequence, feasible)
 def test_error_directions_are_orthonormal():
     """The line search's directions are principal directions (printed to 3 decimals):
     orthonormal to that precision, the first moving the hand away from the camera."""
-    from handtrack.tracker import DEPTH_FLEXION_LINE, ERROR_DIRECTIONS
+    from handtrack.tracker import ERROR_DIRECTIONS
 
     np.testing.assert_allclose(ERROR_DIRECTIONS @ ERROR_DIRECTIONS.T, np.eye(3), atol=5e-3)
-    assert DEPTH_FLEXION_LINE is ERROR_DIRECTIONS[0] or np.array_equal(
-        DEPTH_FLEXION_LINE, ERROR_DIRECTIONS[0]
-    )
-    assert DEPTH_FLEXION_LINE[5] > 0.3 and np.all(DEPTH_FLEXION_LINE[[10, 14, 18, 22]] < -0.2)
+    first = ERROR_DIRECTIONS[0]
+    assert first[5] > 0.3 and np.all(first[[10, 14, 18, 22]] < -0.2)
 
 
 def test_tilted_finger_starts_turn_out_of_the_image_plane(feasible):
