@@ -61,9 +61,6 @@ py::tuple query(const FeasibleSpace& fs, const py::handle& theta, int k, int num
   auto od = out_d.mutable_unchecked<2>();
   for (py::ssize_t i = 0; i < m; ++i)
     for (int j = 0; j < k; ++j) {
-      if (idx(i, j) < 0 || idx(i, j) >= fs.size())
-        throw std::runtime_error("FeasibleSpace: the index returned no neighbour for query row " +
-                                 std::to_string(i));
       oi(i, j) = idx(i, j);
       od(i, j) = std::sqrt(d2(i, j));
     }

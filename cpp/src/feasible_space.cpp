@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
+#include <exception>
 #include <flann/flann.hpp>
 #include <limits>
 #include <numeric>
@@ -294,6 +295,12 @@ void FeasibleSpace::knn(const double* theta, int k, std::ptrdiff_t* indices, dou
   }
   flann::KNNSimpleResultSet<double> result(static_cast<size_t>(k));
   impl_->index->findNeighbors(result, theta, impl_->search);
+  // The forest with few checks can reach fewer than k samples, and copy() then
+  // fills only those: the rest would be whatever the buffers held.
+  if (result.size() < size_t(k))
+    throw std::runtime_error("FeasibleSpace: the index found " + std::to_string(result.size()) +
+                             " of the k = " + std::to_string(k) +
+                             " nearest samples (an approximate index with too few checks?)");
   result.copy(idx, d, size_t(k), /*sorted=*/true);
   for (int j = 0; j < k; ++j) {
     indices[j] = std::ptrdiff_t(idx[j]);
@@ -311,19 +318,29 @@ void FeasibleSpace::knn_batch(const ConstRowMatrixRef& queries, int k,
   // Row i starts at queries.data() + i * outerStride() (inner stride is 1).
   const auto row = [&](std::ptrdiff_t i) { return queries.data() + i * queries.outerStride(); };
   const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
+  // knn throws where the forest reaches fewer than k samples; an exception must
+  // not leave the OpenMP region, so the first is rethrown after it.
+  std::exception_ptr error;
 #pragma omp parallel num_threads(threads)
   {
     std::vector<std::ptrdiff_t> idx(static_cast<size_t>(k));
     std::vector<double> d(static_cast<size_t>(k));
 #pragma omp for schedule(static)
     for (std::ptrdiff_t i = 0; i < m; ++i) {
-      knn(row(i), k, idx.data(), d.data());
+      try {
+        knn(row(i), k, idx.data(), d.data());
+      } catch (...) {
+#pragma omp critical(handtrack_knn_error)
+        if (!error) error = std::current_exception();
+        continue;
+      }
       for (int j = 0; j < k; ++j) {
         indices(i, j) = int(idx[size_t(j)]);
         dist2(i, j) = d[size_t(j)];
       }
     }
   }
+  if (error) std::rethrow_exception(error);
 }
 
 void FeasibleSpace::nearest_set_batch(const ConstRowMatrixRef& queries, int k,
