@@ -318,29 +318,21 @@ void FeasibleSpace::knn_batch(const ConstRowMatrixRef& queries, int k,
   // Row i starts at queries.data() + i * outerStride() (inner stride is 1).
   const auto row = [&](std::ptrdiff_t i) { return queries.data() + i * queries.outerStride(); };
   const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
-  // knn throws where the forest reaches fewer than k samples; an exception must
-  // not leave the OpenMP region, so the first is rethrown after it.
-  std::exception_ptr error;
+  FirstError error;  // knn throws where the forest reaches fewer than k samples
 #pragma omp parallel num_threads(threads)
   {
     std::vector<std::ptrdiff_t> idx(static_cast<size_t>(k));
     std::vector<double> d(static_cast<size_t>(k));
 #pragma omp for schedule(static)
     for (std::ptrdiff_t i = 0; i < m; ++i) {
-      try {
-        knn(row(i), k, idx.data(), d.data());
-      } catch (...) {
-#pragma omp critical(handtrack_knn_error)
-        if (!error) error = std::current_exception();
-        continue;
-      }
+      if (!error.run([&] { knn(row(i), k, idx.data(), d.data()); })) continue;
       for (int j = 0; j < k; ++j) {
         indices(i, j) = int(idx[size_t(j)]);
         dist2(i, j) = d[size_t(j)];
       }
     }
   }
-  if (error) std::rethrow_exception(error);
+  error.rethrow();
 }
 
 void FeasibleSpace::nearest_set_batch(const ConstRowMatrixRef& queries, int k,

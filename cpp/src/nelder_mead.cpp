@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <exception>
 #include <limits>
 #include <unordered_map>
 #include <utility>
@@ -369,17 +368,11 @@ void parallel_over(const ObjectiveFactory& make_objective, std::ptrdiff_t m, int
             "objectives of dim " + std::to_string(n_expected),
             std::to_string(objectives.back()->dim()));
   }
-  std::exception_ptr error;
+  FirstError error;
 #pragma omp parallel for num_threads(threads) schedule(dynamic, 1)
-  for (std::ptrdiff_t i = 0; i < m; ++i) {
-    try {
-      body(i, *objectives[size_t(omp_get_thread_num())]);
-    } catch (...) {
-#pragma omp critical(handtrack_nm_error)
-      if (!error) error = std::current_exception();
-    }
-  }
-  if (error) std::rethrow_exception(error);
+  for (std::ptrdiff_t i = 0; i < m; ++i)
+    error.run([&] { body(i, *objectives[size_t(omp_get_thread_num())]); });
+  error.rethrow();
 }
 
 }  // namespace

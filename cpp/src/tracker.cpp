@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <exception>
 #include <random>
 #include <string>
 
@@ -110,14 +109,14 @@ std::vector<StageResult> run_stage(const HandEvaluator& evaluator, const Observa
     HandModel::check_state(fixed_states.row(i).data(), "fixed_states");
 
   std::vector<StageResult> out(m);
-  std::exception_ptr error;
+  FirstError error;
   const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
 #pragma omp parallel num_threads(threads)
   {
     ProjectedHand ws;
 #pragma omp for schedule(dynamic, 1)
     for (Eigen::Index i = 0; i < m; ++i) {
-      try {
+      error.run([&] {
         const Eigen::VectorXd start = fixed_states.row(i).transpose();
         SubspaceObjective f(
             std::make_unique<TrackingObjective>(evaluator, obs, options.score, start.data()), start,
@@ -153,13 +152,10 @@ std::vector<StageResult> run_stage(const HandEvaluator& evaluator, const Observa
         s.log_likelihood =
             tracking_log_likelihood(evaluator, obs, s.state.data(), options.score, ws);
         ++s.nfev;
-      } catch (...) {
-#pragma omp critical
-        if (!error) error = std::current_exception();
-      }
+      });
     }
   }
-  if (error) std::rethrow_exception(error);
+  error.rethrow();
   return out;
 }
 
