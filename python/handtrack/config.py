@@ -51,7 +51,8 @@ class TrackerConfig:
     # sequence lies); "tangent" turns the start's rotation by the step in the camera
     # frame, the same in every orientation. configs/paper_one_pass.json: "tangent" with
     # 3-deg steps, 3.75 -> 3.31 px over 25 tracks (palm_rotation 5.70 -> 3.61); fast.json
-    # got worse with it, and the default was not measured with it (BENCHMARKS.md, session 16).
+    # got worse with it alone (session 16) and better with it and paper_one_pass's later
+    # additions together (session 26); the default was not measured with it (BENCHMARKS.md).
     rotation_steps: str = "rotvec"
     # Initial finger simplex (the importance function): "samples" = 20 samples of Psi drawn
     # from the particle's finger_neighbours nearest (wide exploration along the manifold);
