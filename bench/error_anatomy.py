@@ -45,16 +45,21 @@ MCP_FLEX = [FINGER_DOF_NAMES.index(f"{f}_mcp_flex") for f in ("index", "middle",
 GT_BINS = [(-40, 0), (0, 20), (20, 40), (40, 60), (60, 80), (80, 120)]
 
 
-def tracks(out: Path, method: str):
-    """(result document, ground-truth document, camera) per track: each result names
-    the frames it tracked (``input``), whose folder holds gt.json and camera.json."""
+def track_files(out: Path, method: str):
+    """(result path, result document, rendering folder) per track of OUT: each result
+    names the frames it tracked (``input``), whose folder holds gt.json and camera.json."""
     for path in sorted(out.glob(f"*_{method}.json")):
         res = read_json(path)
         seq = Path(res["input"]).parent
         if not (seq / "gt.json").exists():
             seq = out / "sequences" / seq.name  # the renderings moved with OUT
-        if not (seq / "gt.json").exists():
-            continue
+        if (seq / "gt.json").exists():
+            yield path, res, seq
+
+
+def tracks(out: Path, method: str):
+    """(result document, ground-truth document, camera) per track of OUT."""
+    for _, res, seq in track_files(out, method):
         yield res, read_json(seq / "gt.json"), ht.Camera.from_json(seq / "camera.json")
 
 

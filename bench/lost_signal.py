@@ -27,25 +27,18 @@ import json
 from pathlib import Path
 
 import numpy as np
+from error_anatomy import track_files  # this script's folder is on sys.path
 from handtrack import _core
 from handtrack.config import TrackerConfig
 from handtrack.frames import FrameSource
-from handtrack.io import read_init, read_json
+from handtrack.io import read_init
+from handtrack.metrics import evaluate_track
 from handtrack.model import Camera
 from handtrack.pipeline import initial_fit, load_feasible_space
 from handtrack.tracker import Tracker
+from scipy.stats import mannwhitneyu
 
 EDGE_HIT_LOG = 0.5  # log p_k above this: an edge near the sample (p_k = 1 without one)
-
-
-def track_files(out: Path, method: str):
-    """(result path, sequence folder) per track of OUT."""
-    for path in sorted(out.glob(f"*_{method}.json")):
-        seq = Path(read_json(path)["input"]).parent
-        if not (seq / "gt.json").exists():
-            seq = out / "sequences" / seq.name  # the renderings moved with OUT
-        if (seq / "gt.json").exists():
-            yield path, seq
 
 
 def frame_signals(result: dict, seq: Path, feasible) -> dict[str, np.ndarray]:
@@ -55,45 +48,46 @@ def frame_signals(result: dict, seq: Path, feasible) -> dict[str, np.ndarray]:
     fit = initial_fit(read_init(seq / "init.json"), camera)
     tracker = Tracker(fit.model, camera, config, feasible, seed=int(result["seed"]))
     frames = result["frames"]
-    est = np.array([f["keypoints_2d_px"] for f in frames], dtype=float)
-    gt = np.array([f["keypoints_2d_px"] for f in read_json(seq / "gt.json")["frames"]])
-    gt = gt[: len(est)]
-    err = np.linalg.norm(est - gt, axis=2).mean(axis=1)
-    scale = np.linalg.norm(gt[:, 0] - gt[:, 9], axis=1)
-    solid = None
+    per_frame, _ = evaluate_track(result, seq / "gt.json")  # paper_table's lost frames
+    lost = dict(zip(per_frame["index"].tolist(), per_frame["lost"].tolist()))
+    per_solid = tracker.projector.samples_per_solid
+    solid = np.repeat(np.arange(len(per_solid)), per_solid)  # each edge sample's solid
+    on_digit = [(solid - 1) // 3 == d for d in range(5)]  # solid 0 is the palm
     rows = []
     with FrameSource(seq / "frames") as source:
-        images = [image for _, image in zip(frames, source)]
-    for i, (frame, (_, image)) in enumerate(zip(frames, images)):
-        state = np.asarray(frame["state"], dtype=float)
-        if i == 0:
-            tracker.initialise(image, fit.state)
-        else:
-            tracker.history = [np.asarray(frames[i - 1]["state"], dtype=float)]
-        obs = tracker.observe(image)
-        parts = tracker.evaluator.parts(obs, state)
-        s = tracker.projector.edge_samples(state)
-        visible = s["visible"][0].astype(bool)
-        solid = s["solid"] if solid is None else solid
-        terms = _core.edge_log_terms(
-            obs, s["points_px"][0], s["normals"][0], visible, config.likelihood_config()
-        )
-        hit = (terms > EDGE_HIT_LOG) & visible
-        digit = np.where(solid == 0, -1, (solid - 1) // 3)
-        on_digit = [visible & (digit == d) for d in range(5)]
-        digit_hits = [hit[m].mean() for m in on_digit if m.sum() >= 3]
-        both = 0.5 * (obs.foreground_count + parts.model_area_px - parts.xor_px)
-        rows.append(
-            (
-                frame["quality"],
-                frame["log_likelihood"],
-                both / max(parts.model_area_px, 1.0),
-                both / max(obs.foreground_count, 1.0),
-                hit.sum() / max(visible.sum(), 1),
-                min(digit_hits, default=1.0),
-                parts.edge_log / max(visible.sum(), 1),
+        for i, (frame, (_, image)) in enumerate(zip(frames, source)):
+            state = np.asarray(frame["state"], dtype=float)
+            if i == 0:
+                tracker.initialise(image, fit.state)
+            else:
+                tracker.history = [np.asarray(frames[i - 1]["state"], dtype=float)]
+            obs = tracker.observe(image)
+            parts = tracker.evaluator.parts(obs, state)
+            s = tracker.projector.edge_samples(state)
+            visible = s["visible"][0].astype(bool)
+            # The edge term the track searched under (a clutter-heavy track's own).
+            likelihood = (
+                config.clutter_likelihood_config()
+                if tracker.clutter_active
+                else config.likelihood_config()
             )
-        )
+            terms = _core.edge_log_terms(
+                obs, s["points_px"][0], s["normals"][0], visible, likelihood
+            )
+            hit = (terms > EDGE_HIT_LOG) & visible
+            digit_hits = [hit[m & visible].mean() for m in on_digit if (m & visible).sum() >= 3]
+            both = 0.5 * (obs.foreground_count + parts.model_area_px - parts.xor_px)
+            rows.append(
+                (
+                    frame["quality"],
+                    frame["log_likelihood"],
+                    both / max(parts.model_area_px, 1.0),
+                    both / max(obs.foreground_count, 1.0),
+                    hit.sum() / max(visible.sum(), 1),
+                    min(digit_hits, default=1.0),
+                    parts.edge_log / max(visible.sum(), 1),
+                )
+            )
     names = (
         "quality",
         "log_likelihood",
@@ -105,7 +99,7 @@ def frame_signals(result: dict, seq: Path, feasible) -> dict[str, np.ndarray]:
     )
     out = dict(zip(names, np.array(rows, dtype=float).T))
     out["edge_hits_vs_start"] = out["edge_hits"] / max(np.median(out["edge_hits"][:10]), 1e-9)
-    out["lost"] = err > 0.2 * scale
+    out["lost"] = np.array([lost[f["index"]] for f in frames], dtype=bool)
     return out
 
 
@@ -114,16 +108,7 @@ def roc_area(score: np.ndarray, lost: np.ndarray) -> float:
     a, b = score[lost], score[~lost]
     if len(a) == 0 or len(b) == 0:
         return float("nan")
-    ranks = np.empty(len(score))
-    both = np.concatenate([a, b])
-    order = np.argsort(both, kind="mergesort")
-    ranks[order] = np.arange(1, len(both) + 1)
-    for v in np.unique(both):  # average ranks over ties
-        tie = both == v
-        if tie.sum() > 1:
-            ranks[tie] = ranks[tie].mean()
-    u = ranks[: len(a)].sum() - len(a) * (len(a) + 1) / 2
-    return float(1.0 - u / (len(a) * len(b)))
+    return float(1.0 - mannwhitneyu(a, b).statistic / (len(a) * len(b)))
 
 
 def main() -> None:
@@ -134,8 +119,7 @@ def main() -> None:
 
     feasible, per_track = None, []
     for out in a.out:
-        for path, seq in track_files(out, a.method):
-            result = read_json(path)
+        for path, result, seq in track_files(out, a.method):
             if feasible is None:  # every track of these runs searches the same Psi
                 feasible = load_feasible_space(TrackerConfig.from_dict(result["config"]))
             per_track.append(frame_signals(result, seq, feasible))

@@ -56,7 +56,8 @@ DIGITS = [list(range(6 + 4 * d, 10 + 4 * d)) for d in range(5)]  # each digit's 
 # straightens the PIP joints; the third (9 %) turns the palm and moves the thumb.
 # Learned with the paper's edge term (edge_inset_px 0). With paper_one_pass.json's 0.5
 # the first direction of the remaining error is within 31 deg of the first (cosine
-# 0.85), with less depth in it (BENCHMARKS.md, Tracker, session 25).
+# 0.85), with less depth in it (session 25); as the first line direction it tracked
+# worse (BENCHMARKS.md, Tracker, session 26).
 # fmt: off
 ERROR_DIRECTIONS = np.array([
     [0.131, -0.016, -0.001, 0.002, 0.059, 0.394,     # rotation x y z, translation x y z
