@@ -8,7 +8,7 @@ HandEvaluator.log_likelihood on one core and on all cores, at 320x240 and
 640x480, for K = 100, 200, 400 edge samples, search half-window W.
 
 In the same run, a straightforward reference: the same C++ projection
-(outlines, edge samples), then full-frame cv2.fillPoly rasterisation,
+(outlines, edge samples), then full-frame rasterisation (cv2.fillConvexPoly per solid),
 cv2.bitwise_xor and cv2.countNonZero for the silhouette term, and the
 per-sample normal search in numpy for the edge term. Then what reusing the
 palm saves (ProjectionConfig.reuse_solids) on a finger search's states, whose
@@ -57,6 +57,9 @@ def perturbed(x, n, rng):
     return np.clip(s, ht.DOF_LOWER, ht.DOF_UPPER)
 
 
+RIM = np.ones((3, 3), np.uint8)  # the pixels next to the silhouette's boundary
+
+
 def best_time(fn, repeats):
     best = math.inf
     for _ in range(repeats):
@@ -83,11 +86,18 @@ class Reference:
         a = xor / max(self.fg_count, self.cfg.silhouette_min_area_px)
         return edge - 0.5 * (a / self.cfg.sigma_s) ** 2
 
-    def terms(self, x):
+    def silhouette(self, x):
         mask = np.zeros_like(self.fg)
-        polys = [np.round(p).astype(np.int32) for p in self.proj.outlines(x) if len(p) >= 3]
-        cv2.fillPoly(mask, polys, 1)
-        xor = cv2.countNonZero(cv2.bitwise_xor(mask, self.fg))
+        # One call per solid: the silhouette is the union of the outlines, and a
+        # single fillPoly of all of them fills by the even-odd rule, leaving
+        # every overlap (a finger over the palm) empty.
+        for p in self.proj.outlines(x):
+            if len(p) >= 3:
+                cv2.fillConvexPoly(mask, np.round(p * 16).astype(np.int32), 1, shift=4)
+        return mask
+
+    def terms(self, x):
+        xor = cv2.countNonZero(cv2.bitwise_xor(self.silhouette(x), self.fg))
         s = self.proj.edge_samples(x)
         vis = s["visible"][0]
         p, n = s["points_px"][0][vis], s["normals"][0][vis]
@@ -130,13 +140,15 @@ def main() -> None:
         ref = Reference(proj, obs, cfg)
         sub = states[: args.reference_states]
         # The reference must compute the same thing, else the ratio means
-        # nothing: the edge term to rounding; the XOR up to fillPoly's rule
-        # (it also fills pixels the boundary crosses, ours pixel centres inside).
+        # nothing: the edge term to rounding; the XOR up to OpenCV's fill rule,
+        # which also fills pixels the boundary crosses (ours: pixel centres
+        # inside), so at most the outlines' rim pixels differ.
         for s in sub[:5]:
             p = ev.parts(obs, s)
             edge, xor = ref.terms(s)
             assert abs(edge - p.edge_log) < 1e-6 * max(1.0, abs(edge)), (edge, p.edge_log)
-            assert abs(xor - p.xor_px) < 0.25 * p.model_area_px, (xor, p.xor_px)
+            rim = cv2.countNonZero(cv2.morphologyEx(ref.silhouette(s), cv2.MORPH_GRADIENT, RIM))
+            assert abs(xor - p.xor_px) <= rim, (xor, p.xor_px, rim)
         tr = best_time(lambda sub=sub, ref=ref: [ref.log_likelihood(s) for s in sub], 1)
         us1, usr = t1 / len(states) * 1e6, tr / len(sub) * 1e6
         tag = f"{size[0]}x{size[1]}" + ("" if K == 200 else f"_K{K}")
