@@ -3,7 +3,7 @@
 A Monte Carlo Nelder-Mead simplex tracker (Lin, Wu & Huang) with a C++ core.
 """
 
-from . import _core, glove, synthetic_glove
+from . import _core, glove, mirror, synthetic_glove
 from ._core import (
     BackgroundSubtractor,
     CueConfig,
@@ -89,6 +89,7 @@ __all__ = [
     "ResultWriter",
     "evaluate_track",
     "frame_record",
+    "mirror",
     "plot_angles",
     "read_result",
     "write_bvh",

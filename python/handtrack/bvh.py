@@ -22,6 +22,8 @@ is ``parent_global @ T(OFFSET) @ R``, the usual BVH reading. Values per frame:
 Abduction signs per digit are (-1, -1, -1, +1, +1) for thumb..pinky (see
 ``hand_model.cpp``). With these, forward kinematics of the BVH reproduces
 ``HandModel.keypoints``: joints are the 21 keypoints, End Sites the tips.
+A left hand's file (``handedness="left"``) is the right hand's mirrored through
+x = 0, so its forward kinematics gives the left hand's keypoints.
 
 :class:`BvhWriter` streams: the header carries a fixed-width frame count that
 is rewritten after every frame, so an interrupted export stays readable.
@@ -36,7 +38,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from . import _core
+from . import _core, mirror
 from .model import KEYPOINT_NAMES, STATE_DIM
 
 ABDUCTION_SIGN = (-1.0, -1.0, -1.0, 1.0, 1.0)  # thumb, index, middle, ring, pinky
@@ -94,11 +96,13 @@ def from_euler_zxy(angles: np.ndarray) -> np.ndarray:
     return rot_z(a[..., 0]) @ rot_x(a[..., 1]) @ rot_y(a[..., 2])
 
 
-def bvh_hierarchy(shape) -> str:
-    """The HIERARCHY section for a HandShape (offsets in mm, six decimals)."""
+def bvh_hierarchy(shape, handedness: str = "right") -> str:
+    """The HIERARCHY section for a HandShape (offsets in mm, six decimals); a left
+    hand's is the right hand's mirrored through x = 0 (every OFFSET's x negated)."""
+    sx = -1.0 if mirror.check_handedness(handedness) == "left" else 1.0
 
     def off(v):
-        return "OFFSET " + " ".join(f"{float(c):.6f}" for c in v)
+        return "OFFSET " + " ".join(f"{float(c):.6f}" for c in (0.0 + sx * v[0], v[1], v[2]))
 
     lines = ["HIERARCHY", f"ROOT {ROOT_NAME}", "{", "\t" + off((0, 0, 0))]
     lines.append(f"\tCHANNELS {len(ROOT_CHANNELS)} " + " ".join(ROOT_CHANNELS))
@@ -122,17 +126,26 @@ def bvh_hierarchy(shape) -> str:
     return "\n".join(lines) + "\n"
 
 
-def bvh_channels(states) -> np.ndarray:
+def bvh_channels(states, handedness: str = "right") -> np.ndarray:
     """States (N, 26) rad/mm -> BVH channel values (N, 51): 6 root, then 3 per joint.
 
     Root: wrist position mm, then Z, X, Y rotation deg; joints in
-    :data:`JOINT_NAMES` order, each Z, X, Y rotation deg.
+    :data:`JOINT_NAMES` order, each Z, X, Y rotation deg. A left hand's states
+    (:mod:`handtrack.mirror`) give the right hand's channels mirrored through
+    x = 0: M Rz(z) M = Rz(-z), M Rx(x) M = Rx(x), M Ry(y) M = Ry(-y) with
+    M = diag(-1, 1, 1), so Xposition, every Z and every Y rotation change sign.
     """
     x = np.atleast_2d(np.asarray(states, dtype=float))
     if x.ndim != 2 or x.shape[1] != STATE_DIM:
         raise ValueError(f"states: expected shape (N, {STATE_DIM}), got {np.shape(states)}")
     if not np.all(np.isfinite(x)):
         raise ValueError("states: expected finite values")
+    if mirror.check_handedness(handedness) == "left":
+        out = bvh_channels(mirror.mirror_state(x))
+        out[:, 0] = 0.0 - out[:, 0]  # 0.0 - v: no "-0.000000" in the file
+        out[:, 3::3] = 0.0 - out[:, 3::3]  # Z rotations: root, then every joint
+        out[:, 5::3] = 0.0 - out[:, 5::3]  # Y rotations
+        return out
     n = x.shape[0]
     out = np.zeros((n, 6 + 45))
     out[:, 0:3] = x[:, 3:6]
@@ -160,14 +173,15 @@ class BvhWriter:
     whenever it stops. Raises ValueError if the path cannot be written.
     """
 
-    def __init__(self, path, model, frame_time_s: float):
+    def __init__(self, path, model, frame_time_s: float, handedness: str = "right"):
         self.path = Path(path)
+        self.handedness = mirror.check_handedness(handedness)
         if not (isinstance(frame_time_s, (int, float)) and math.isfinite(frame_time_s)):
             raise ValueError(f"frame_time_s: expected a positive number, got {frame_time_s!r}")
         if frame_time_s <= 0:
             raise ValueError(f"frame_time_s: expected a positive number, got {frame_time_s!r}")
         self.n_frames = 0
-        head = bvh_hierarchy(model.shape) + "MOTION\nFrames: "
+        head = bvh_hierarchy(model.shape, handedness) + "MOTION\nFrames: "
         self._count_at = len(head.encode("ascii"))
         head += f"{0:0{_COUNT_WIDTH}d}\nFrame Time: {frame_time_s:.8f}\n"
         try:
@@ -185,7 +199,7 @@ class BvhWriter:
         """Append frames; states (N, 26) rad/mm."""
         if self._f is None:
             raise ValueError(f"{self.path}: the BVH writer is closed")
-        ch = bvh_channels(states)
+        ch = bvh_channels(states, self.handedness)
         text = "".join(" ".join(f"{v:.6f}" for v in row) + "\n" for row in ch)
         try:
             self._f.seek(0, os.SEEK_END)
@@ -213,7 +227,7 @@ class BvhWriter:
         self.close()
 
 
-def write_bvh(path, model, states, frame_time_s: float) -> None:
+def write_bvh(path, model, states, frame_time_s: float, handedness: str = "right") -> None:
     """Write a whole BVH file for states (N, 26) at ``frame_time_s`` seconds per frame."""
-    with BvhWriter(path, model, frame_time_s) as w:
+    with BvhWriter(path, model, frame_time_s, handedness) as w:
         w.write_frames(np.atleast_2d(np.asarray(states, dtype=float)))

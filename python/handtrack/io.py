@@ -45,19 +45,21 @@ def _keypoint_array(value, shape, field: str, source: str) -> np.ndarray:
 
 
 def read_init(path) -> dict:
-    """init.json -> {"keypoints_3d_mm": (21, 3)} (optionally also "hand_length_mm")."""
+    """init.json -> {"handedness", "keypoints_3d_mm": (21, 3) and/or "keypoints_2d_px":
+    (21, 2), optionally "hand_length_mm"}."""
     d = read_json(path, "init.json")
     src = str(path)
     if not isinstance(d, dict):
         raise ValueError(f"{src}: expected a JSON object")
     if d.get("format") != INIT_FORMAT:
         raise ValueError(f"{src}: format must be {INIT_FORMAT!r}, got {d.get('format')!r}")
-    if d.get("handedness", "right") != "right":
-        raise ValueError(f"{src}: only right hands are supported, got {d.get('handedness')!r}")
+    handedness = d.get("handedness", "right")
+    if handedness not in ("right", "left"):
+        raise ValueError(f"{src}: handedness must be 'right' or 'left', got {handedness!r}")
     names = d.get("keypoint_names", KEYPOINT_NAMES)
     if not isinstance(names, list) or names != KEYPOINT_NAMES:
         raise ValueError(f"{src}: keypoint_names must be the 21 MediaPipe names in order")
-    out = {}
+    out = {"handedness": handedness}
     if "keypoints_3d_mm" in d:
         out["keypoints_3d_mm"] = _keypoint_array(
             d["keypoints_3d_mm"], (21, 3), "keypoints_3d_mm", src
@@ -68,7 +70,7 @@ def read_init(path) -> dict:
         out["keypoints_2d_px"] = _keypoint_array(
             d["keypoints_2d_px"], (21, 2), "keypoints_2d_px", src
         )
-    if not out:
+    if "keypoints_3d_mm" not in out and "keypoints_2d_px" not in out:
         raise ValueError(f"{src}: needs keypoints_3d_mm (21 x 3) or keypoints_2d_px (21 x 2)")
     if "hand_length_mm" in d:
         v = d["hand_length_mm"]
@@ -78,13 +80,15 @@ def read_init(path) -> dict:
     return out
 
 
-def write_init(path, keypoints_3d_mm) -> None:
+def write_init(path, keypoints_3d_mm, handedness: str = "right") -> None:
     kp = np.asarray(keypoints_3d_mm, dtype=float).reshape(21, 3)
+    if handedness not in ("right", "left"):
+        raise ValueError(f"handedness: expected 'right' or 'left', got {handedness!r}")
     write_json_atomic(
         path,
         {
             "format": INIT_FORMAT,
-            "handedness": "right",
+            "handedness": handedness,
             "keypoint_names": KEYPOINT_NAMES,
             "keypoints_3d_mm": np.round(kp, 4).tolist(),
         },

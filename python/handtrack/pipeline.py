@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import mirror
 from .calibration import FitResult, fit_to_keypoints, fit_to_keypoints_2d
 from .config import TrackerConfig
 from .feasible import build_feasible_space
@@ -50,7 +51,18 @@ class TrackSummary:
 
 
 def initial_fit(init: dict, camera: Camera, hand_length_mm: float = 185.0) -> FitResult:
-    """The frame-0 model and state from an init.json dict (3-D or 2-D keypoints)."""
+    """The frame-0 model and state from an init.json dict (3-D or 2-D keypoints).
+
+    The model is a right hand: a left hand's init is refused, since its fit lives in
+    the flipped view (fit ``mirror.mirror_init(init, camera)`` with
+    ``mirror.mirror_camera(camera)`` and track the flipped frames, as :func:`track` does).
+    """
+    if init.get("handedness", "right") != "right":
+        raise ValueError(
+            "initial_fit: init.json is a left hand's; fit mirror.mirror_init(init, camera) "
+            "in mirror.mirror_camera(camera) and track mirror.mirror_frame(frame) "
+            "(handtrack.mirror)"
+        )
     if "keypoints_3d_mm" in init:
         return fit_to_keypoints(init["keypoints_3d_mm"])
     length = init.get("hand_length_mm", hand_length_mm)
@@ -91,8 +103,12 @@ def track(
     config = config or TrackerConfig()
     camera = Camera.from_json(camera_path)
     init = read_init(init_path)
-    fit = initial_fit(init, camera)
-    kp2d = camera.project(fit.model.keypoints(fit.state))
+    # A left hand is tracked as the right hand of the flipped frames (handtrack.mirror);
+    # the outputs are mirrored back, so only the tracker sees the flipped view.
+    hand = init["handedness"]
+    view_camera = mirror.view_camera(camera, hand)
+    fit = initial_fit(mirror.mirror_init(init, camera) if hand == "left" else init, view_camera)
+    kp2d = view_camera.project(fit.model.keypoints(fit.state))
     if np.any(~np.isfinite(kp2d)) or np.all(
         (kp2d[:, 0] < 0)
         | (kp2d[:, 0] >= camera.width)
@@ -105,7 +121,7 @@ def track(
         )
     if feasible is None and config.method == "mcnm":
         feasible = load_feasible_space(config, seed=seed)
-    tracker = Tracker(fit.model, camera, config, feasible, seed=seed)
+    tracker = Tracker(fit.model, view_camera, config, feasible, seed=seed)
     interrupted = False
     t0 = time.perf_counter()
     with ExitStack() as stack:
@@ -116,6 +132,7 @@ def track(
             "seed": seed,
             "input": str(input_path),
             "camera": camera.to_dict(),
+            "handedness": hand,
             "fps": source.fps,
             "hand_length_mm": fit.shape.hand_length_mm,
             "init_fit_error_mm": round(fit.mean_error_mm, 4) if "keypoints_3d_mm" in init else None,
@@ -129,14 +146,16 @@ def track(
             else None
         )
         bvh = (
-            stack.enter_context(_closing(BvhWriter(bvh_path, fit.model, 1.0 / source.fps)))
+            stack.enter_context(_closing(BvhWriter(bvh_path, fit.model, 1.0 / source.fps, hand)))
             if bvh_path
             else None
         )
         video = (
             stack.enter_context(
                 _closing(
-                    OverlayVideoWriter(overlay_path, source.fps, source.size, fit.model, camera)
+                    OverlayVideoWriter(
+                        overlay_path, source.fps, source.size, fit.model, camera, hand
+                    )
                 )
             )
             if overlay_path
@@ -157,6 +176,7 @@ def track(
         counts = {"frames": 0, "lost": 0, "quality": 0.0, "nfev": 0}
 
         def emit(index, frame, est, state):
+            state = mirror.mirror_state(state) if hand == "left" else state
             writer.write_frame(
                 frame_record(
                     index,
@@ -171,6 +191,7 @@ def track(
                         "polished": est.polished,
                         "smoothed": smoother is not None,
                     },
+                    handedness=hand,
                 )
             )
             if csv:
@@ -194,9 +215,10 @@ def track(
         frames_in = read_ahead(islice(source_iter, max_frames))  # max_frames None: all
         try:
             for index, frame in frames_in:
+                seen = mirror.mirror_frame(frame) if hand == "left" else frame
                 if index == 0:
-                    tracker.initialise(frame, fit.state)
-                est = tracker.step(frame)
+                    tracker.initialise(seen, fit.state)
+                est = tracker.step(seen)
                 if smoother is None:
                     emit(index, frame, est, est.state)
                 else:

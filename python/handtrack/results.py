@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import mirror
 from .io import RESULT_FORMAT, _clean, read_json
 from .model import DOF_NAMES, KEYPOINT_NAMES, STATE_DIM
 
@@ -49,19 +50,21 @@ def frame_record(
     quality: float | None = None,
     lost: bool = False,
     extra: dict | None = None,
+    handedness: str = "right",
 ) -> dict:
     """The result.json record of one frame.
 
     index: frame number (0-based); state: (26,) rad/mm; model: HandModel (the
     calibrated one); camera: Camera; quality: a score of the fit (e.g. the
     log-likelihood of the estimate), None if unknown; lost: the tracker's lost
-    flag; extra: more JSON-ready fields (may not replace the standard ones).
+    flag; extra: more JSON-ready fields (may not replace the standard ones);
+    handedness: "left" for a left hand's state (see :mod:`handtrack.mirror`).
     Keypoints are rounded to 1e-4 mm / px; the state keeps full precision.
     """
     x = np.asarray(state, dtype=float)
     if x.shape != (STATE_DIM,):
         raise ValueError(f"state: expected shape ({STATE_DIM},), got {x.shape}")
-    kp3 = model.keypoints(x)  # (21, 3) mm
+    kp3 = mirror.keypoints(model, x, handedness)  # (21, 3) mm
     kp2 = camera.project(kp3)  # (21, 2) px
     rec = {
         "index": int(index),

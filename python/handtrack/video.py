@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from . import mirror
 from .model import Projector
 from .overlay import as_bgr, draw_model
 from .render import render_model_view
@@ -41,6 +42,7 @@ def overlay_panel(
     lost: bool = False,
     silhouette_alpha: float = 0.0,
     view_rotation=None,
+    handedness: str = "right",
 ) -> np.ndarray:
     """One Figure-1 panel: BGR uint8 (2 * camera.height, camera.width, 3).
 
@@ -49,7 +51,10 @@ def overlay_panel(
     only, blank model view); text: a label drawn top left (red if ``lost``);
     silhouette_alpha: tint of the model silhouette in the top half (0 = edge
     samples only, as in the paper); view_rotation: axis-angle (3,) rad to see
-    the model from another side in the bottom half.
+    the model from another side in the bottom half; handedness: "left" for a
+    left hand's state (:mod:`handtrack.mirror`): the model is drawn in the
+    flipped image and both halves are flipped back. ``projector``, if given,
+    must be for ``mirror.view_camera(camera, handedness)``.
     """
     if state is None:
         top = as_bgr(image)
@@ -60,9 +65,19 @@ def overlay_panel(
             )
         bottom = np.full_like(top, 235)
     else:
-        projector = projector if projector is not None else Projector(model, camera)
-        top = draw_model(image, projector, state, silhouette_alpha=silhouette_alpha)
-        bottom = render_model_view(model, camera, state, view_rotation=view_rotation)
+        left = mirror.check_handedness(handedness) == "left"
+        cam = mirror.view_camera(camera, handedness)
+        x = mirror.view(state, handedness)
+        projector = projector if projector is not None else Projector(model, cam)
+        top = draw_model(
+            mirror.mirror_frame(image) if left else image,
+            projector,
+            x,
+            silhouette_alpha=silhouette_alpha,
+        )
+        bottom = render_model_view(model, cam, x, view_rotation=view_rotation)
+        if left:
+            top, bottom = mirror.mirror_frame(top), mirror.mirror_frame(bottom)
     if text:
         _label(top, text, LOST_BGR if lost else TEXT_BGR)
     if lost:
@@ -80,7 +95,7 @@ class OverlayVideoWriter:
     Raises ValueError for another suffix, a bad size, or a file OpenCV cannot open.
     """
 
-    def __init__(self, path, fps: float, frame_size, model, camera):
+    def __init__(self, path, fps: float, frame_size, model, camera, handedness: str = "right"):
         self.path = Path(path)
         suffix = self.path.suffix.lower()
         if suffix not in FOURCC_BY_SUFFIX:
@@ -98,7 +113,8 @@ class OverlayVideoWriter:
             )
         self.frame_size = (w, h)
         self.model, self.camera = model, camera
-        self.projector = Projector(model, camera)
+        self.handedness = mirror.check_handedness(handedness)
+        self.projector = Projector(model, mirror.view_camera(camera, handedness))
         self.n_frames = 0
         if not self.path.parent.is_dir():
             raise ValueError(f"overlay: cannot write {self.path}: no folder {self.path.parent}")
@@ -117,7 +133,14 @@ class OverlayVideoWriter:
         if self._w is None:
             raise ValueError(f"{self.path}: the overlay writer is closed")
         panel = overlay_panel(
-            image, self.model, self.camera, state, projector=self.projector, text=text, lost=lost
+            image,
+            self.model,
+            self.camera,
+            state,
+            projector=self.projector,
+            text=text,
+            lost=lost,
+            handedness=self.handedness,
         )
         self._w.write(panel)
         self.n_frames += 1

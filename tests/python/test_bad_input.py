@@ -306,7 +306,7 @@ def _init_doc(seq):
         (lambda d: "truncated", "not valid JSON"),
         (lambda d: {k: v for k, v in d.items() if k != "format"}, "format"),
         (lambda d: {**d, "format": "handtrack-init/9"}, "format"),
-        (lambda d: {**d, "handedness": "left"}, "right hands"),
+        (lambda d: {**d, "handedness": "both"}, "handedness must be 'right' or 'left'"),
         (lambda d: {k: v for k, v in d.items() if not k.startswith("keypoints")}, "needs"),
         (
             lambda d: {**d, "keypoint_names": d.get("keypoint_names", [])[::-1] or ["x"]},
