@@ -57,6 +57,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "or the built-in generator (synthetic)",
     )
     p.add_argument("--data-dir", type=Path, help="folder holding the glove recordings")
+    p.add_argument(
+        "--handedness",
+        choices=["right", "left"],
+        default="right",
+        help="a left hand is the mirror image of the right hand's sequence (default right)",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -79,6 +85,7 @@ def run(args) -> int:
         names=args.sequence,
         source=source,
         progress=lambda msg: print(msg, file=sys.stdout, flush=True),
+        handedness=args.handedness,
     )
     print(
         f"finger motion: {source.name}; {time.perf_counter() - t0:.1f} s",

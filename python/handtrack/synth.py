@@ -45,6 +45,7 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from . import mirror
 from .io import RESULT_FORMAT, write_init, write_json_atomic
 from .model import (
     DOF_LOWER,
@@ -353,10 +354,16 @@ def sequence_states(
 
 
 def gt_document(
-    name: str, states: np.ndarray, model: HandModel, camera: Camera, finger_source_name: str
+    name: str,
+    states: np.ndarray,
+    model: HandModel,
+    camera: Camera,
+    finger_source_name: str,
+    handedness: str = "right",
 ) -> dict:
-    """gt.json contents: result.json format plus states and joint angles (degrees)."""
-    kp3 = model.keypoints(states)
+    """gt.json contents: result.json format plus states and joint angles (degrees);
+    a left hand's states as :mod:`handtrack.mirror` gives them."""
+    kp3 = mirror.keypoints(model, states, handedness)
     kp2 = camera.project(kp3)
     frames = []
     for i, x in enumerate(states):
@@ -376,6 +383,7 @@ def gt_document(
         "sequence": name,
         "description": SEQUENCES[name].description,
         "hand_length_mm": model.shape.hand_length_mm,
+        "handedness": handedness,
         "finger_source": finger_source_name,
         "state_names": DOF_NAMES,
         "frames": frames,
@@ -392,14 +400,18 @@ def make_sequence(
     source: FingerSource | None = None,
     noise_sigma: float = 3.0,
     blur_sigma: float = 0.6,
+    handedness: str = "right",
 ) -> dict:
     """Render sequence ``name`` into ``out_dir`` (frames/, camera.json, init.json, gt.json).
 
     size: (width, height) px; seed: all randomness (background, finger key
-    poses, noise); source: finger poses (default :func:`finger_source` "auto").
-    Returns the gt.json document. Raises ValueError if the motion would leave
-    the image at this size.
+    poses, noise); source: finger poses (default :func:`finger_source` "auto");
+    handedness: "left" writes the mirror image of the right hand's sequence
+    (frames flipped, ground truth and init.json mirrored; the camera's principal
+    point is the image centre, so camera.json is the same). Returns the gt.json
+    document. Raises ValueError if the motion would leave the image at this size.
     """
+    mirror.check_handedness(handedness)
     if name not in SEQUENCES:
         raise ValueError(f"sequence: unknown {name!r}; expected one of {', '.join(SEQUENCES)}")
     w, h = int(size[0]), int(size[1])
@@ -410,7 +422,15 @@ def make_sequence(
     model = HandModel(HandShape(HAND_LENGTH_MM))
     camera = make_camera((w, h))
     states = sequence_states(name, n_frames, rng_motion, source, model)
-    doc = gt_document(name, states, model, camera, source.name)
+    left = handedness == "left"
+    doc = gt_document(
+        name,
+        mirror.mirror_state(states) if left else states,
+        model,
+        mirror.mirror_camera(camera) if left else camera,
+        source.name,
+        handedness,
+    )
 
     px = camera.project(model.keypoints(states))
     margin = MARGIN_PX * camera.fx / FOCAL_PX_AT_320
@@ -432,11 +452,14 @@ def make_sequence(
     background = make_background(w, h, rng_bg)
     for i, x in enumerate(states):
         img, _ = render_frame(projector, x, background, rng_noise, noise_sigma, blur_sigma)
+        img = mirror.mirror_frame(img) if left else img
         path = frames_dir / f"frame_{i:04d}.png"
         if not cv2.imwrite(str(path), img):
             raise ValueError(f"cannot write {path}")
-    write_json_atomic(out / "camera.json", camera.to_dict())
-    write_init(out / "init.json", doc["frames"][0]["keypoints_3d_mm"])
+    write_json_atomic(
+        out / "camera.json", (mirror.mirror_camera(camera) if left else camera).to_dict()
+    )
+    write_init(out / "init.json", doc["frames"][0]["keypoints_3d_mm"], handedness)
     write_json_atomic(out / "gt.json", doc)
     return doc
 
@@ -449,6 +472,7 @@ def make_all(
     names=None,
     source: FingerSource | None = None,
     progress: Callable[[str], None] | None = None,
+    handedness: str = "right",
 ) -> list[Path]:
     """Write every sequence (or ``names``) into ``out_dir/<name>/``; returns the folders."""
     names = list(SEQUENCES) if names is None else list(names)
@@ -459,7 +483,7 @@ def make_all(
     dirs = []
     for n in names:
         d = Path(out_dir) / n
-        make_sequence(n, d, n_frames, size, seed, source=source)
+        make_sequence(n, d, n_frames, size, seed, source=source, handedness=handedness)
         if progress is not None:
             progress(f"wrote {d} ({n_frames} frames)")
         dirs.append(d)

@@ -191,3 +191,28 @@ def mirror_config():
     from handtrack.config import TrackerConfig
 
     return TrackerConfig(**FAST, threads=1)
+
+
+def test_synth_left_is_the_right_sequence_mirrored(pair, tmp_path):
+    right, _ = pair
+    left = tmp_path / "left"
+    make_sequence("paper", left, n_frames=6, seed=7, handedness="left")
+    for fr, fl in zip(sorted((right / "frames").iterdir()), sorted((left / "frames").iterdir())):
+        np.testing.assert_array_equal(cv2.imread(str(fl)), cv2.flip(cv2.imread(str(fr)), 1))
+    assert json.loads((left / "camera.json").read_text()) == json.loads(
+        (right / "camera.json").read_text()
+    )  # the principal point is the image centre
+    gr, gl = (json.loads((d / "gt.json").read_text()) for d in (right, left))
+    assert gl["handedness"] == "left" and gr["handedness"] == "right"
+    width = json.loads((right / "camera.json").read_text())["width"]
+    for fr, fl in zip(gr["frames"], gl["frames"]):
+        np.testing.assert_array_equal(fl["state"], mirror.mirror_state(fr["state"]))
+        np.testing.assert_array_equal(
+            fl["keypoints_3d_mm"], mirror.mirror_points_3d(fr["keypoints_3d_mm"])
+        )
+        np.testing.assert_allclose(
+            fl["keypoints_2d_px"], mirror.mirror_points_2d(fr["keypoints_2d_px"], width), atol=2e-4
+        )
+    init = read_init(left / "init.json")
+    assert init["handedness"] == "left"
+    np.testing.assert_array_equal(init["keypoints_3d_mm"], gl["frames"][0]["keypoints_3d_mm"])
