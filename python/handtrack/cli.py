@@ -38,13 +38,17 @@ def read_state(path) -> tuple[np.ndarray, float | None]:
 def cmd_render(args) -> int:
     import cv2
 
+    from . import mirror
     from .model import Camera, HandModel, HandShape, Projector
     from .overlay import draw_model
 
     cam = Camera.from_json(args.camera)
     x, length = read_state(args.state)
     model = HandModel(HandShape(length or args.hand_length))
-    proj = Projector(model, cam)
+    left = args.handedness == "left"
+    # A left hand's state is drawn as the right hand of the flipped image (handtrack.mirror).
+    proj = Projector(model, mirror.view_camera(cam, args.handedness))
+    x = mirror.view(x, args.handedness)
     if args.image:
         img = cv2.imread(str(args.image), cv2.IMREAD_UNCHANGED)
         if img is None:
@@ -53,7 +57,8 @@ def cmd_render(args) -> int:
             img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
     else:
         img = np.full((cam.height, cam.width, 3), 40, np.uint8)
-    out = draw_model(img, proj, x, normal_len_px=args.normals)
+    out = draw_model(mirror.mirror_frame(img) if left else img, proj, x, normal_len_px=args.normals)
+    out = mirror.mirror_frame(out) if left else out
     if not cv2.imwrite(str(args.out), out):
         raise UserError(f"--out: cannot write {args.out}")
     print(f"wrote {args.out}")
@@ -77,6 +82,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, type=Path, help="output PNG")
     r.add_argument("--hand-length", type=float, default=185.0, help="hand length in mm")
     r.add_argument("--normals", type=float, default=0.0, help="draw normals of this length (px)")
+    r.add_argument(
+        "--handedness",
+        choices=["right", "left"],
+        default="right",
+        help="the state is a left hand's (result.json's handedness); default right",
+    )
     r.set_defaults(func=cmd_render)
 
     d = sub.add_parser("demo", help="synthesise a short sequence, track it, write video and plot")

@@ -216,3 +216,30 @@ def test_synth_left_is_the_right_sequence_mirrored(pair, tmp_path):
     init = read_init(left / "init.json")
     assert init["handedness"] == "left"
     np.testing.assert_array_equal(init["keypoints_3d_mm"], gl["frames"][0]["keypoints_3d_mm"])
+
+
+def test_render_cli_draws_a_left_state_as_the_right_one_flipped(tmp_path, model):
+    from handtrack.cli import main
+
+    cam = {"width": 160, "height": 120, "fx": 150.0, "fy": 150.0, "cx": 70.25, "cy": 59.5}
+    (tmp_path / "right_cam.json").write_text(json.dumps(cam))
+    (tmp_path / "left_cam.json").write_text(json.dumps({**cam, "cx": 159 - cam["cx"]}))
+    x = np.zeros(26)
+    x[0:3] = [np.pi, 0, 0]
+    x[3:6] = [10.0, 30.0, 450.0]
+    x[6:] = 0.3
+    image = np.random.default_rng(5).integers(0, 255, (120, 160, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "right.png"), image)
+    cv2.imwrite(str(tmp_path / "left.png"), cv2.flip(image, 1))
+    for name, state, extra in (
+        ("right", x, []),
+        ("left", mirror.mirror_state(x), ["--handedness", "left"]),
+    ):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"state": state.tolist()}))
+        argv = ["render", "--camera", str(tmp_path / f"{name}_cam.json"), "--hand-length", "180"]
+        argv += ["--state", str(tmp_path / f"{name}.json")]
+        argv += ["--image", str(tmp_path / f"{name}.png")]
+        assert main([*argv, "--out", str(tmp_path / f"{name}_out.png"), *extra]) == 0
+    right, left = (cv2.imread(str(tmp_path / f"{n}_out.png")) for n in ("right", "left"))
+    assert np.any(right != image)  # the model was drawn
+    np.testing.assert_array_equal(left, cv2.flip(right, 1))
