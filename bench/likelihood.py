@@ -26,6 +26,7 @@ import math
 import os
 import platform
 import time
+from pathlib import Path
 
 import cv2
 import handtrack as ht
@@ -162,7 +163,42 @@ def main() -> None:
             f"{len(states) / tn:>12.0f} {usr:>12.1f} {usr / us1:>7.1f}x"
         )
     palm_reuse(args, figures, rng)
+    shipped_search_models(args, figures, rng)
     print(json.dumps(figures))
+
+
+def shipped_search_models(args, figures, rng) -> None:
+    """One evaluation as each configs/*.json's search runs it: its edge samples, cap
+    polygons, XOR row step and likelihood (gating, edge inset), on the same scene
+    (320x240), one core; the global pose perturbed and held (a finger search's)."""
+    from handtrack.config import TrackerConfig
+
+    configs = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.json"))
+    _, obs, x = make_scene((320, 240), 200)
+    mixed = perturbed(x, args.states, rng)
+    held = np.tile(x, (args.states, 1))
+    held[:, 6:] += rng.normal(0, math.radians(9), (args.states, 20))
+    held = np.clip(held, ht.DOF_LOWER, ht.DOF_UPPER)
+    print("the search's evaluation in each shipped configuration (320x240, 1 core):")
+    print(
+        f"{'config':>16} {'K':>4} {'caps':>5} {'rows':>5} {'inset':>6} {'gating':>7} "
+        f"{'mixed us':>9} {'held us':>8}"
+    )
+    for path in configs:
+        cfg = TrackerConfig.from_file(path)
+        pc, lc = cfg.projection_config(), cfg.likelihood_config()
+        model = ht.HandModel(ht.HandShape(synth.HAND_LENGTH_MM))
+        ev = _core.HandEvaluator(ht.Projector(model, synth.make_camera((320, 240)), pc), lc)
+        us = {}
+        for name, states in (("mixed", mixed), ("held", held)):
+            t = best_time(lambda ev=ev, s=states: ev.log_likelihood(obs, s, num_threads=1), 3)
+            us[name] = t / len(states) * 1e6
+            figures[f"us_per_eval_1core_320x240_{path.stem}_{name}"] = round(us[name], 2)
+        print(
+            f"{path.stem:>16} {pc.num_samples:>4} {pc.circle_points:>5} "
+            f"{pc.silhouette_row_step:>5} {lc.edge_inset_px:>6} {lc.orientation_gating!s:>7} "
+            f"{us['mixed']:>9.2f} {us['held']:>8.2f}"
+        )
 
 
 def palm_reuse(args, figures, rng) -> None:

@@ -77,6 +77,9 @@ def test_likelihood_bench_names_its_figures_and_checks_the_palm_reuse():
         assert f[f"us_per_eval_1core_{tag}"] > 0 and f[f"speedup_vs_reference_{tag}"] > 0, tag
     for name in ("fingers", "mixed"):
         assert f[f"palm_reuse_speedup_320x240_{name}"] > 0, f
+    for config in ("fast", "paper_one_pass", "realtime"):  # every configs/*.json
+        for states in ("mixed", "held"):
+            assert f[f"us_per_eval_1core_320x240_{config}_{states}"] > 0, f
 
 
 def test_compare_builds_finds_a_build_identical_to_itself():
