@@ -153,10 +153,12 @@ def ask(p: subprocess.Popen, line: str) -> str:
 def compare_tracks(builds: dict, a: argparse.Namespace) -> None:
     """Both builds track the same rendered sequence, one frame each in shuffled
     turn: identical estimates, and the frame-time ratio."""
+    from handtrack.config import config_path
     from paper_table import rendered_sequence  # this script's folder is on sys.path
 
     seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
-    args = (str(seq), str(a.tracker), str(a.seed))
+    # A file path, so that an older build's worker (no shipped names) can read it.
+    args = (str(seq), str(config_path(a.tracker).resolve()), str(a.seed))
     workers = {n: start_timer(p, *args, worker=TRACK_WORKER) for n, p in builds.items()}
     rng = np.random.default_rng(0)
     seconds = {n: [] for n in builds}

@@ -135,7 +135,7 @@ def main() -> None:
         f"true global pose + tracked fingers: {fig['mean_px_true_global']:.2f} px "
         f"(the track: {fig['mean_px']:.2f})"
     )
-    config = TrackerConfig.from_file(a.config) if a.config else TrackerConfig()
+    config = TrackerConfig.load(a.config) if a.config else TrackerConfig()
     psi = np.asarray(load_feasible_space(config, seed=0).samples)
     d = cKDTree(psi).query(np.concatenate(gts))[0]
     fig["gt_psi_distance_median_rad"] = float(np.median(d))

@@ -41,13 +41,13 @@ STAGE = {6: "global", 20: "fingers", 26: "refine", 4: "polish_digit"}
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", type=Path, default=Path("configs/paper_one_pass.json"))
+    ap.add_argument("--config", type=Path, default="paper_one_pass")
     ap.add_argument("--sequence", default="paper")
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
     a = ap.parse_args()
-    config = TrackerConfig.from_file(a.config)
+    config = TrackerConfig.load(a.config)
     seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
     gt = read_json(seq / "gt.json")
     camera = ht.Camera.from_json(seq / "camera.json")

@@ -26,7 +26,6 @@ import math
 import os
 import platform
 import time
-from pathlib import Path
 
 import cv2
 import handtrack as ht
@@ -171,9 +170,9 @@ def shipped_search_models(args, figures, rng) -> None:
     """One evaluation as each configs/*.json's search runs it: its edge samples, cap
     polygons, XOR row step and likelihood (gating, edge inset), on the same scene
     (320x240), one core; the global pose perturbed and held (a finger search's)."""
-    from handtrack.config import TrackerConfig
+    from handtrack.config import CONFIG_DIR, TrackerConfig
 
-    configs = sorted((Path(__file__).resolve().parents[1] / "configs").glob("*.json"))
+    configs = sorted(CONFIG_DIR.glob("*.json"))
     _, obs, x = make_scene((320, 240), 200)
     mixed = perturbed(x, args.states, rng)
     held = np.tile(x, (args.states, 1))

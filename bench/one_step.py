@@ -62,7 +62,7 @@ def load_configs(ap: argparse.ArgumentParser, paths: list[Path] | None):
     paths = paths or []
     if len({p.stem for p in paths}) < len(paths):
         ap.error("--config files need distinct names: results are keyed by the file's stem")
-    configs = {p.stem: TrackerConfig.from_file(p) for p in paths} or {"paper": TrackerConfig()}
+    configs = {p.stem: TrackerConfig.load(p) for p in paths} or {"paper": TrackerConfig()}
     feasible = {}
     for config in configs.values():
         if psi_key(config) not in feasible:

@@ -48,13 +48,13 @@ from scipy.spatial.transform import Rotation
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--config", type=Path, default=Path("configs/paper_one_pass.json"))
+    ap.add_argument("--config", type=Path, default="paper_one_pass")
     ap.add_argument("--sequence", default="palm_rotation")
     ap.add_argument("--seed", type=int, default=4)
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
     a = ap.parse_args()
-    config = TrackerConfig.from_file(a.config)
+    config = TrackerConfig.load(a.config)
     seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
     camera = ht.Camera.from_json(seq / "camera.json")
     fit = initial_fit(read_init(seq / "init.json"), camera)

@@ -21,7 +21,11 @@ def add_parser(subparsers) -> None:
     p.add_argument("--csv", type=Path, help="joint angles per frame (.csv)")
     p.add_argument("--bvh", type=Path, help="motion as BVH")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--config", type=Path, help="tracker configuration (JSON)")
+    p.add_argument(
+        "--config",
+        help="tracker configuration: a JSON file, or the name of a shipped one "
+        "(fast, paper_one_pass, realtime; default: the paper's own schedule)",
+    )
     p.add_argument("--max-frames", type=int, help="stop after this many frames")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -31,7 +35,7 @@ def run(args) -> int:
     from .config import TrackerConfig
     from .pipeline import track
 
-    config = TrackerConfig.from_file(args.config) if args.config else TrackerConfig()
+    config = TrackerConfig.load(args.config) if args.config else TrackerConfig()
     if args.method:
         config = config.replace(method=args.method)
     for name in ("overlay", "csv", "bvh"):

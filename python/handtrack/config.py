@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -16,6 +17,8 @@ from . import _core
 # on the paper table (BENCHMARKS.md: seven sequence runs, 6.18 px and 17.1 % lost frames
 # against 7.13 px and 23.7 % ungated; single runs swing either way).
 TRACKER_LIKELIHOOD_DEFAULTS = {"orientation_gating": True}
+
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"  # the shipped configurations
 
 
 def dof_scales(rot_deg, trans_mm, depth_mm, finger_deg=None) -> np.ndarray:
@@ -581,11 +584,37 @@ class TrackerConfig:
 
         return cls.from_dict(read_json(path, "config file"), source=str(path))
 
+    @classmethod
+    def load(cls, spec) -> TrackerConfig:
+        """A configuration shipped with the package by name (:func:`shipped_configs`:
+        "fast", "paper_one_pass", "realtime"), else a JSON file's path."""
+        return cls.from_file(config_path(spec))
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     def replace(self, **changes) -> TrackerConfig:
         return dataclasses.replace(self, **changes)
+
+
+def shipped_configs() -> list[str]:
+    """Names of the configurations in the package's configs/ folder (README, "Which
+    configuration"); the repository's top-level configs/ is a link to it."""
+    return sorted(p.stem for p in CONFIG_DIR.glob("*.json"))
+
+
+def config_path(spec) -> Path:
+    """The JSON file of a configuration: a shipped one's by name, else ``spec`` itself."""
+    name = str(spec)
+    if name in shipped_configs():
+        return CONFIG_DIR / f"{name}.json"
+    path = Path(spec)
+    if not path.exists() and path.suffix != ".json":
+        raise ValueError(
+            f"config: {name!r} is neither a file nor a shipped configuration "
+            f"({', '.join(shipped_configs())})"
+        )
+    return path
 
 
 def _apply(obj, fields: dict, what: str):

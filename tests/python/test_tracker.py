@@ -837,6 +837,28 @@ def test_cli_user_errors_are_clear(sequence, tmp_path):
         str(sequence / "init.json"),
     )
     assert r.returncode == 2 and "does not exist" in r.stderr
+    r = _cli(
+        *base,
+        *("--camera", str(sequence / "camera.json")),
+        "--config",
+        "fsat",
+        "--init",
+        str(sequence / "init.json"),
+    )
+    assert r.returncode == 2 and "shipped configuration (fast, paper_one_pass" in r.stderr
+
+
+def test_cli_tracks_with_a_shipped_configuration_by_name(sequence, tmp_path):
+    out = tmp_path / "r.json"
+    r = _cli(
+        *("track", str(sequence / "frames"), "--out", str(out), "--config", "realtime"),
+        *("--camera", str(sequence / "camera.json"), "--init", str(sequence / "init.json")),
+        *("--max-frames", "2", "--no-progress"),
+    )
+    assert r.returncode == 0, r.stderr
+    doc = read_result(out)
+    assert len(doc["frames"]) == 2
+    assert doc["config"] == TrackerConfig.load("realtime").to_dict()
 
 
 def test_kill_mid_run_leaves_a_valid_partial_result(tmp_path):
@@ -884,15 +906,24 @@ def test_kill_mid_run_leaves_a_valid_partial_result(tmp_path):
     assert [f["index"] for f in doc["frames"]] == list(range(n))
 
 
-def test_shipped_configs_load():
-    """Every configs/*.json names only real TrackerConfig fields with valid values."""
+def test_shipped_configs_load_by_name_from_the_installed_package():
+    """Every shipped configuration names only real TrackerConfig fields with valid
+    values, is installed with the package, and loads by name; the repository's
+    top-level configs/ is the same folder."""
     from pathlib import Path
 
-    configs = sorted((Path(__file__).resolve().parents[2] / "configs").glob("*.json"))
-    assert configs
-    for path in configs:
-        config = TrackerConfig.from_file(path)
-        assert config.to_dict() != TrackerConfig().to_dict(), path
+    from handtrack.config import CONFIG_DIR, shipped_configs
+
+    assert shipped_configs() == ["fast", "paper_one_pass", "realtime"]
+    repo_configs = Path(__file__).resolve().parents[2] / "configs"
+    for name in shipped_configs():
+        config = TrackerConfig.load(name)
+        assert config.to_dict() != TrackerConfig().to_dict(), name
+        assert config == TrackerConfig.from_file(CONFIG_DIR / f"{name}.json")
+        assert config == TrackerConfig.from_file(repo_configs / f"{name}.json")
+        assert config == TrackerConfig.load(repo_configs / f"{name}.json")
+    with pytest.raises(ValueError, match="neither a file nor a shipped configuration"):
+        TrackerConfig.load("fsat")
 
 
 def test_velocity_prediction_moves_every_particle_by_the_damped_last_motion(feasible):
