@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .mirror import check_handedness
 from .model import KEYPOINT_NAMES
 
 INIT_FORMAT = "handtrack-init/1"
@@ -53,9 +54,7 @@ def read_init(path) -> dict:
         raise ValueError(f"{src}: expected a JSON object")
     if d.get("format") != INIT_FORMAT:
         raise ValueError(f"{src}: format must be {INIT_FORMAT!r}, got {d.get('format')!r}")
-    handedness = d.get("handedness", "right")
-    if handedness not in ("right", "left"):
-        raise ValueError(f"{src}: handedness must be 'right' or 'left', got {handedness!r}")
+    handedness = check_handedness(d.get("handedness", "right"), src)
     names = d.get("keypoint_names", KEYPOINT_NAMES)
     if not isinstance(names, list) or names != KEYPOINT_NAMES:
         raise ValueError(f"{src}: keypoint_names must be the 21 MediaPipe names in order")
@@ -82,8 +81,7 @@ def read_init(path) -> dict:
 
 def write_init(path, keypoints_3d_mm, handedness: str = "right") -> None:
     kp = np.asarray(keypoints_3d_mm, dtype=float).reshape(21, 3)
-    if handedness not in ("right", "left"):
-        raise ValueError(f"handedness: expected 'right' or 'left', got {handedness!r}")
+    check_handedness(handedness)
     write_json_atomic(
         path,
         {

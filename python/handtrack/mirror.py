@@ -30,6 +30,7 @@ _POSE_SIGNS = np.array([1.0, -1.0, -1.0, -1.0, 1.0, 1.0])
 
 
 def check_handedness(value, source: str = "handedness") -> str:
+    """``value`` if it is "right" or "left", else a ValueError naming ``source``."""
     if value not in HANDEDNESS:
         raise ValueError(f"{source}: handedness must be 'right' or 'left', got {value!r}")
     return value
