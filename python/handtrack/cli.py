@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import cli_synth, cli_track
+from . import cli_camera, cli_synth, cli_track
 
 
 class UserError(Exception):
@@ -98,6 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_track.add_parser(sub)
     cli_synth.add_parser(sub)
+    cli_camera.add_parser(sub)
     return p
 
 
