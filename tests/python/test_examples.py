@@ -60,6 +60,28 @@ def test_track_frame_by_frame(seq):
     assert lines[1].split("mm")[0] != raw[1].split("mm")[0]
 
 
+def test_track_frame_by_frame_left_hand(seq, tmp_path):
+    """The same sequence mirrored into a left hand's: the wrist's x changes sign, the
+    angles and quality stay (the tracker sees the same right hand)."""
+    left = tmp_path / "left"
+    make_sequence("paper", left, n_frames=3, seed=2, handedness="left")
+    lines = {
+        name: [ln for ln in run(*args).splitlines() if ln.startswith("frame ")]
+        for name, args in (
+            ("right", ("track_frame_by_frame.py", *(seq / f for f in FILES), "--frames", 2)),
+            ("left", ("track_frame_by_frame.py", *(left / f for f in FILES), "--frames", 2)),
+        )
+    }
+    assert len(lines["left"]) == len(lines["right"]) == 2
+    for lr, ll in zip(lines["right"], lines["left"]):
+        wr, wl = (np.array(ln.split("[")[1].split("]")[0].split(), float) for ln in (lr, ll))
+        np.testing.assert_allclose(wl, wr * [-1, 1, 1], atol=0.051)  # printed to 0.1 mm
+        assert lr.split("index")[1] == ll.split("index")[1]  # angles and quality
+
+
+FILES = ("frames", "camera.json", "init.json")
+
+
 def test_build_feasible_space(tmp_path):
     theta = generate(500, rng=np.random.default_rng(0))
     rec = tmp_path / "rec.csv"
