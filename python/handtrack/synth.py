@@ -423,11 +423,12 @@ def make_sequence(
     camera = make_camera((w, h))
     states = sequence_states(name, n_frames, rng_motion, source, model)
     left = handedness == "left"
+    written_camera = mirror.mirror_camera(camera) if left else camera  # of the written frames
     doc = gt_document(
         name,
         mirror.mirror_state(states) if left else states,
         model,
-        mirror.mirror_camera(camera) if left else camera,
+        written_camera,
         source.name,
         handedness,
     )
@@ -456,9 +457,7 @@ def make_sequence(
         path = frames_dir / f"frame_{i:04d}.png"
         if not cv2.imwrite(str(path), img):
             raise ValueError(f"cannot write {path}")
-    write_json_atomic(
-        out / "camera.json", (mirror.mirror_camera(camera) if left else camera).to_dict()
-    )
+    write_json_atomic(out / "camera.json", written_camera.to_dict())
     write_init(out / "init.json", doc["frames"][0]["keypoints_3d_mm"], handedness)
     write_json_atomic(out / "gt.json", doc)
     return doc
