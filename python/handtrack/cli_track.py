@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 
@@ -44,6 +45,12 @@ def run(args) -> int:
             raise ValueError(f"--{name}: folder {path.parent} does not exist")
     if not args.out.parent.is_dir():
         raise ValueError(f"--out: folder {args.out.parent} does not exist")
+    if args.config is None and config.method == "mcnm" and not args.no_progress:
+        print(
+            "handtrack track: the paper's own schedule (no --config); --config paper_one_pass "
+            "tracks better at ~4x the speed (README, 'Which configuration')",
+            file=sys.stderr,
+        )
     summary = track(
         args.input,
         args.camera,

@@ -859,6 +859,12 @@ def test_cli_tracks_with_a_shipped_configuration_by_name(sequence, tmp_path):
     doc = read_result(out)
     assert len(doc["frames"]) == 2
     assert doc["config"] == TrackerConfig.load("realtime").to_dict()
+    # Without --config, an interactive run names the faster, better configuration.
+    r = _cli(
+        *("track", str(sequence / "frames"), "--out", str(out), "--max-frames", "1"),
+        *("--camera", str(sequence / "camera.json"), "--init", str(sequence / "init.json")),
+    )
+    assert r.returncode == 0 and "--config paper_one_pass tracks better" in r.stderr
 
 
 def test_kill_mid_run_leaves_a_valid_partial_result(tmp_path):
