@@ -54,9 +54,7 @@ proj, obs, x = bench.make_scene((320, 240), 200)
 rng = np.random.default_rng(0)
 n = int(sys.argv[3])
 mixed = bench.perturbed(x, n, rng)
-held = np.tile(x, (n, 1))
-held[:, 6:] += rng.normal(0, math.radians(9), (n, 20))
-held = np.clip(held, ht.DOF_LOWER, ht.DOF_UPPER)
+held = bench.held_global(x, n, rng)
 if sys.argv[2] == "values":
     out = {}
     for w in (6, 10, 20):

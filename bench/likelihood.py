@@ -57,6 +57,14 @@ def perturbed(x, n, rng):
     return np.clip(s, ht.DOF_LOWER, ht.DOF_UPPER)
 
 
+def held_global(x, n, rng):
+    """n states as a finger search evaluates them: x's global pose, its finger angles
+    perturbed by 9 deg per DOF (Gaussian)."""
+    s = np.tile(x, (n, 1))
+    s[:, 6:] += rng.normal(0, math.radians(9), (n, 20))
+    return np.clip(s, ht.DOF_LOWER, ht.DOF_UPPER)
+
+
 RIM = np.ones((3, 3), np.uint8)  # the pixels next to the silhouette's boundary
 
 
@@ -173,11 +181,9 @@ def shipped_search_models(args, figures, rng) -> None:
     from handtrack.config import CONFIG_DIR, TrackerConfig
 
     configs = sorted(CONFIG_DIR.glob("*.json"))
-    _, obs, x = make_scene((320, 240), 200)
+    proj, obs, x = make_scene((320, 240), 200)
     mixed = perturbed(x, args.states, rng)
-    held = np.tile(x, (args.states, 1))
-    held[:, 6:] += rng.normal(0, math.radians(9), (args.states, 20))
-    held = np.clip(held, ht.DOF_LOWER, ht.DOF_UPPER)
+    held = held_global(x, args.states, rng)
     print("the search's evaluation in each shipped configuration (320x240, 1 core):")
     print(
         f"{'config':>16} {'K':>4} {'caps':>5} {'rows':>5} {'inset':>6} {'gating':>7} "
@@ -186,8 +192,7 @@ def shipped_search_models(args, figures, rng) -> None:
     for path in configs:
         cfg = TrackerConfig.from_file(path)
         pc, lc = cfg.projection_config(), cfg.likelihood_config()
-        model = ht.HandModel(ht.HandShape(synth.HAND_LENGTH_MM))
-        ev = _core.HandEvaluator(ht.Projector(model, synth.make_camera((320, 240)), pc), lc)
+        ev = _core.HandEvaluator(ht.Projector(proj.model, proj.camera, pc), lc)
         us = {}
         for name, states in (("mixed", mixed), ("held", held)):
             t = best_time(lambda ev=ev, s=states: ev.log_likelihood(obs, s, num_threads=1), 3)
@@ -211,9 +216,7 @@ def palm_reuse(args, figures, rng) -> None:
     off_cfg.reuse_solids = False
     on = _core.HandEvaluator(proj, cfg)
     off = _core.HandEvaluator(ht.Projector(proj.model, proj.camera, off_cfg), cfg)
-    held = np.tile(x, (args.states, 1))
-    held[:, 6:] += rng.normal(0, math.radians(9), (args.states, 20))
-    held = np.clip(held, ht.DOF_LOWER, ht.DOF_UPPER)
+    held = held_global(x, args.states, rng)
     mixed = perturbed(x, args.states, rng)
     for name, states in (("fingers", held), ("mixed", mixed)):
         assert np.array_equal(
