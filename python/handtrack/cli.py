@@ -45,10 +45,7 @@ def cmd_render(args) -> int:
     cam = Camera.from_json(args.camera)
     x, length = read_state(args.state)
     model = HandModel(HandShape(length or args.hand_length))
-    left = args.handedness == "left"
-    # A left hand's state is drawn as the right hand of the flipped image (handtrack.mirror).
     proj = Projector(model, mirror.view_camera(cam, args.handedness))
-    x = mirror.view(x, args.handedness)
     if args.image:
         img = cv2.imread(str(args.image), cv2.IMREAD_UNCHANGED)
         if img is None:
@@ -57,8 +54,7 @@ def cmd_render(args) -> int:
             img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
     else:
         img = np.full((cam.height, cam.width, 3), 40, np.uint8)
-    out = draw_model(mirror.mirror_frame(img) if left else img, proj, x, normal_len_px=args.normals)
-    out = mirror.mirror_frame(out) if left else out
+    out = draw_model(img, proj, x, normal_len_px=args.normals, handedness=args.handedness)
     if not cv2.imwrite(str(args.out), out):
         raise UserError(f"--out: cannot write {args.out}")
     print(f"wrote {args.out}")

@@ -48,6 +48,12 @@ def mirror_frame(frame: np.ndarray) -> np.ndarray:
     return cv2.flip(np.asarray(frame), 1)
 
 
+def view_frame(frame: np.ndarray, handedness: str) -> np.ndarray:
+    """A frame of a hand of ``handedness`` as the model sees it (flipped for a left
+    hand), or a drawing of that view back as the camera sees it: its own inverse."""
+    return mirror_frame(frame) if check_handedness(handedness) == "left" else frame
+
+
 def mirror_points_3d(points_mm) -> np.ndarray:
     """Camera-frame points (..., 3) mm mirrored through the plane x = 0."""
     p = np.array(points_mm, dtype=float)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from . import mirror
+
 VISIBLE_BGR = (60, 220, 60)
 HIDDEN_BGR = (40, 40, 230)
 SILHOUETTE_BGR = (255, 160, 40)
@@ -31,9 +33,23 @@ def draw_model(
     silhouette_alpha: float = 0.35,
     show_hidden: bool = True,
     normal_len_px: float = 0.0,
+    handedness: str = "right",
 ) -> np.ndarray:
     """Return a BGR copy of ``image`` with the model's silhouette tinted and its
-    edge samples drawn (visible green, hidden red)."""
+    edge samples drawn (visible green, hidden red). A left hand's ``state``
+    (:mod:`handtrack.mirror`) is drawn as the right hand of the flipped image,
+    flipped back; ``projector`` is then the flipped view's
+    (``mirror.view_camera(camera, "left")``)."""
+    if mirror.check_handedness(handedness) == "left":
+        drawn = draw_model(
+            mirror.mirror_frame(image),
+            projector,
+            mirror.mirror_state(state),
+            silhouette_alpha,
+            show_hidden,
+            normal_len_px,
+        )
+        return mirror.mirror_frame(drawn)
     out = as_bgr(image)
     cam = projector.camera
     if out.shape[:2] != (cam.height, cam.width):

@@ -215,7 +215,7 @@ def track(
         frames_in = read_ahead(islice(source_iter, max_frames))  # max_frames None: all
         try:
             for index, frame in frames_in:
-                seen = mirror.mirror_frame(frame) if hand == "left" else frame
+                seen = mirror.view_frame(frame, hand)
                 if index == 0:
                     tracker.initialise(seen, fit.state)
                 est = tracker.step(seen)

@@ -453,7 +453,7 @@ def make_sequence(
     background = make_background(w, h, rng_bg)
     for i, x in enumerate(states):
         img, _ = render_frame(projector, x, background, rng_noise, noise_sigma, blur_sigma)
-        img = mirror.mirror_frame(img) if left else img
+        img = mirror.view_frame(img, handedness)
         path = frames_dir / f"frame_{i:04d}.png"
         if not cv2.imwrite(str(path), img):
             raise ValueError(f"cannot write {path}")

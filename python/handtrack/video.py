@@ -65,19 +65,17 @@ def overlay_panel(
             )
         bottom = np.full_like(top, 235)
     else:
-        left = mirror.check_handedness(handedness) == "left"
         cam = mirror.view_camera(camera, handedness)
-        x = mirror.view(state, handedness)
         projector = projector if projector is not None else Projector(model, cam)
         top = draw_model(
-            mirror.mirror_frame(image) if left else image,
-            projector,
-            x,
-            silhouette_alpha=silhouette_alpha,
+            image, projector, state, silhouette_alpha=silhouette_alpha, handedness=handedness
         )
-        bottom = render_model_view(model, cam, x, view_rotation=view_rotation)
-        if left:
-            top, bottom = mirror.mirror_frame(top), mirror.mirror_frame(bottom)
+        bottom = mirror.view_frame(
+            render_model_view(
+                model, cam, mirror.view(state, handedness), view_rotation=view_rotation
+            ),
+            handedness,
+        )
     if text:
         _label(top, text, LOST_BGR if lost else TEXT_BGR)
     if lost:

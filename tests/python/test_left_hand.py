@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from handtrack import HandModel, HandShape, mirror
 from handtrack.bvh import bvh_channels, write_bvh
+from handtrack.config import TrackerConfig
 from handtrack.feasible import build_feasible_space
 from handtrack.io import read_init
 from handtrack.model import Camera
@@ -152,7 +153,7 @@ def test_a_left_hand_tracks_as_the_mirrored_right_hand(pair, tmp_path):
             seq / "camera.json",
             seq / "init.json",
             out,
-            config=mirror_config(),
+            config=TrackerConfig(**FAST, threads=1),
             seed=5,
             progress=False,
             feasible=feasible,
@@ -185,12 +186,6 @@ def test_a_left_hand_tracks_as_the_mirrored_right_hand(pair, tmp_path):
     video.release()
     csv_left = np.genfromtxt(tmp_path / "left.csv", delimiter=",", names=True)
     assert csv_left["global_ry_rad"][0] == pytest.approx(left["frames"][0]["state"][1], abs=1e-6)
-
-
-def mirror_config():
-    from handtrack.config import TrackerConfig
-
-    return TrackerConfig(**FAST, threads=1)
 
 
 def test_synth_left_is_the_right_sequence_mirrored(pair, tmp_path):
