@@ -258,6 +258,7 @@ def check(data: bytes) -> None:
                     assert 1 <= cam.width <= 16384 and cam.fx > 0
                 elif kind == "init":
                     out = read_init(p)
+                    assert out.pop("handedness") in ("right", "left")
                     for v in out.values():
                         assert np.all(np.isfinite(v))
                 else:

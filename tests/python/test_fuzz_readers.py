@@ -20,7 +20,7 @@ from handtrack import glove
 from handtrack.config import TrackerConfig
 from handtrack.io import read_init
 from handtrack.model import Camera
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "fuzz"))
@@ -36,6 +36,7 @@ EXAMPLES = int(os.environ.get("HANDTRACK_FUZZ_EXAMPLES", "25"))
     suppress_health_check=list(HealthCheck),
 )
 @given(st.binary(max_size=600))
+@example(b"\x01\x01\x00\x01\x00\x01")  # a well-formed init.json: its handedness is a string
 def test_readers_return_or_raise_value_error(data):
     fuzz_readers.check(data)
 
