@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "common.hpp"
+#include "handtrack/edge_table.hpp"
 #include "handtrack/likelihood.hpp"
 
 namespace handtrack::bindings {
@@ -108,6 +109,7 @@ void bind_likelihood(py::module_& m) {
                                                   "edge_inset_px",
                                                   "orientation_gating",
                                                   "orientation_tolerance_rad",
+                                                  "edge_table_directions",
                                                   "sigma_s",
                                                   "silhouette_linear",
                                                   "silhouette_relative",
@@ -131,6 +133,9 @@ void bind_likelihood(py::module_& m) {
                      "count an edge only if its gradient is parallel to the normal")
       .def_readwrite("orientation_tolerance_rad", &LikelihoodConfig::orientation_tolerance_rad,
                      "gating tolerance (rad), sign-insensitive")
+      .def_readwrite("edge_table_directions", &LikelihoodConfig::edge_table_directions,
+                     "D > 0: the edge term from a per-frame table over D normal directions, "
+                     "interpolated (beyond the paper); 0: the per-sample search")
       .def_readwrite("sigma_s", &LikelihoodConfig::sigma_s,
                      "silhouette sigma: fraction of |F| if silhouette_relative, else px")
       .def_readwrite("silhouette_linear", &LikelihoodConfig::silhouette_linear,
@@ -145,6 +150,22 @@ void bind_likelihood(py::module_& m) {
       .def_readwrite("silhouette_weight", &LikelihoodConfig::silhouette_weight)
       .def("validate", [](const LikelihoodConfig& c) { validate(c); })
       .def("__repr__", [](const py::object& self) { return repr_fields(self, fields); });
+
+  py::class_<EdgeTable, std::shared_ptr<EdgeTable>>(
+      m, "EdgeTable",
+      "The Sec. 5 edge term tabulated for one frame (LikelihoodConfig.edge_table_directions): "
+      "the normal search's sum from every pixel centre along each of D directions d pi / D.")
+      .def(py::init([](const Observation& obs, const LikelihoodConfig& config) {
+             const LikelihoodModel model(config);
+             py::gil_scoped_release release;
+             return std::make_shared<EdgeTable>(obs, model);
+           }),
+           py::arg("obs"), py::arg("config"))
+      .def_property_readonly("directions", &EdgeTable::directions)
+      .def("at", &EdgeTable::at, py::arg("d"), py::arg("x"), py::arg("y"),
+           "The search's sum from pixel (x, y) along direction d (0 outside the padded grid).")
+      .def("sum", &EdgeTable::sum, py::arg("x_px"), py::arg("y_px"), py::arg("nx"), py::arg("ny"),
+           "The sum interpolated at a sample: bilinear in position, linear in direction.");
 
   py::class_<LikelihoodParts>(m, "LikelihoodParts", "The terms of one likelihood evaluation.")
       .def_readonly("edge_log", &LikelihoodParts::edge_log, "sum_k log p_k (unweighted)")

@@ -8,6 +8,7 @@
 #include <limits>
 #include <string>
 
+#include "handtrack/edge_table.hpp"
 #include "handtrack/error.hpp"
 
 namespace handtrack {
@@ -40,9 +41,17 @@ LikelihoodParts HandEvaluator::evaluate(const Observation& obs, const double* st
       }
     }
   }
+  const EdgeTable* table = nullptr;
+  if (likelihood_.config().edge_table_directions > 0) {
+    const std::shared_ptr<const EdgeTable>& t = ws.edge_table;
+    if (!t || obs.id == 0 || t->observation_id() != obs.id ||
+        !(t->key() == EdgeTableKey::of(likelihood_.config())))
+      ws.edge_table = edge_table(obs, likelihood_);
+    table = ws.edge_table.get();
+  }
   return likelihood_parts(obs, ws.samples.data(), int(ws.samples.size()), ws.silhouette.data(),
                           int(ws.silhouette.size()), likelihood_, memo,
-                          projector_.config().silhouette_row_step);
+                          projector_.config().silhouette_row_step, table);
 }
 
 double HandEvaluator::objective(const Observation& obs, const double* state, ProjectedHand& ws,
@@ -73,10 +82,14 @@ Eigen::VectorXd HandEvaluator::log_likelihood(const Observation& obs,
   for (Eigen::Index i = 0; i < states.rows(); ++i)
     HandModel::check_state(states.row(i).data(), "states");
   Eigen::VectorXd out(states.rows());
+  // The edge table, if any, is built here, where an error can still be thrown.
+  const std::shared_ptr<const EdgeTable> table =
+      likelihood_.config().edge_table_directions > 0 ? edge_table(obs, likelihood_) : nullptr;
   const int threads = num_threads > 0 ? num_threads : omp_get_max_threads();
 #pragma omp parallel num_threads(threads) if (states.rows() > 8)
   {
     ProjectedHand ws;
+    ws.edge_table = table;
 #pragma omp for schedule(dynamic, 16)
     for (Eigen::Index i = 0; i < states.rows(); ++i)
       out[i] = evaluate(obs, states.row(i).data(), ws).log_likelihood;

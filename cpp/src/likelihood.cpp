@@ -6,6 +6,7 @@
 #include <type_traits>
 #include <utility>
 
+#include "handtrack/edge_table.hpp"
 #include "handtrack/error.hpp"
 
 namespace handtrack {
@@ -39,18 +40,22 @@ EdgeView edge_view(const Observation& obs) {
 constexpr int kMaxSteps = 2 * kMaxSearchPx + 1;
 
 // What the edge search of one call reads besides the sample: the maps, the
-// step weights C exp(-s² / 2σ_e²) and the gate.
+// step weights C exp(-s² / 2σ_e²) and the gate; or, if `table` is set, the
+// frame's edge table instead (LikelihoodConfig::edge_table_directions).
 struct EdgeSearch {
   EdgeView v;
   const double* w;
   int W;
   bool gate;
   double cos_tol, inset;
+  const EdgeTable* table;
 };
 
-EdgeSearch edge_search(const Observation& obs, const LikelihoodModel& model) {
+EdgeSearch edge_search(const Observation& obs, const LikelihoodModel& model,
+                       const EdgeTable* table) {
   const LikelihoodConfig& c = model.config();
   EdgeSearch e;
+  e.table = table;
   e.v = edge_view(obs);
   e.w = model.step_weights();
   e.W = c.search_px;
@@ -69,6 +74,7 @@ EdgeSearch edge_search(const Observation& obs, const LikelihoodModel& model) {
 // e.W. Same arithmetic either way, so the same pixels and the same sum.
 template <int kW>
 double edge_weight_sum(const EdgeSearch& e, const EdgeSample& s) {
+  if (e.table) return e.table->sum(s.x_px - e.inset * s.nx, s.y_px - e.inset * s.ny, s.nx, s.ny);
   const EdgeView& v = e.v;
   const double* w = e.w;
   const int W = kW > 0 ? kW : e.W;
@@ -164,9 +170,21 @@ EdgeTotal edge_total_w(const EdgeSearch& search, const EdgeSample* samples, int 
   return total;
 }
 
+// The model's table for obs if it asks for one: `given` if that is it, else
+// the observation's (built on first use). Null for the search itself.
+std::shared_ptr<const EdgeTable> table_for(const Observation& obs, const LikelihoodModel& model,
+                                           const EdgeTable* given) {
+  if (model.config().edge_table_directions == 0) return nullptr;
+  if (given) return {std::shared_ptr<const EdgeTable>(), given};  // not owned
+  return edge_table(obs, model);
+}
+
 EdgeTotal edge_total(const Observation& obs, const EdgeSample* samples, int count,
-                     const LikelihoodModel& model, EdgeSumMemo* memo = nullptr) {
-  const EdgeSearch search = edge_search(obs, model);
+                     const LikelihoodModel& model, EdgeSumMemo* memo = nullptr,
+                     const EdgeTable* table = nullptr) {
+  const auto owned = table_for(obs, model, table);
+  const EdgeSearch search = edge_search(obs, model, owned.get());
+  if (search.table) return edge_total_w<0>(search, samples, count, memo);
   return with_window(search.W, [&](auto w) {
     return edge_total_w<decltype(w)::value>(search, samples, count, memo);
   });
@@ -190,6 +208,9 @@ void validate(const LikelihoodConfig& c) {
   require(std::isfinite(c.orientation_tolerance_rad) && c.orientation_tolerance_rad >= 0 &&
               c.orientation_tolerance_rad <= kPi / 2,
           "orientation_tolerance_rad", "in [0, pi/2]", std::to_string(c.orientation_tolerance_rad));
+  require(c.edge_table_directions >= 0 && c.edge_table_directions <= kMaxEdgeTableDirections,
+          "edge_table_directions", "in [0, " + std::to_string(kMaxEdgeTableDirections) + "]",
+          std::to_string(c.edge_table_directions));
   require_finite_positive(c.sigma_s, "sigma_s");
   require(std::isfinite(c.silhouette_min_area_px) && c.silhouette_min_area_px >= 1,
           "silhouette_min_area_px", ">= 1", std::to_string(c.silhouette_min_area_px));
@@ -219,13 +240,14 @@ LikelihoodModel::LikelihoodModel(const LikelihoodConfig& config) : config_(confi
 }
 
 double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, int count,
-                           const LikelihoodModel& model) noexcept {
+                           const LikelihoodModel& model) {
   return edge_total(obs, samples, count, model).log_sum;
 }
 
 void edge_log_terms(const Observation& obs, const EdgeSample* samples, int count,
-                    const LikelihoodModel& model, double* out) noexcept {
-  const EdgeSearch search = edge_search(obs, model);
+                    const LikelihoodModel& model, double* out) {
+  const auto table = table_for(obs, model, nullptr);
+  const EdgeSearch search = edge_search(obs, model, table.get());
   with_window(search.W, [&](auto w) {
     for (int i = 0; i < count; ++i)
       out[i] = samples[i].visible
@@ -300,16 +322,16 @@ double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, i
 
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
                                  int sample_count, const RowSpan* spans, int span_count,
-                                 const LikelihoodModel& model) noexcept {
+                                 const LikelihoodModel& model) {
   return likelihood_parts(obs, samples, sample_count, spans, span_count, model, nullptr);
 }
 
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
                                  int sample_count, const RowSpan* spans, int span_count,
-                                 const LikelihoodModel& model, EdgeSumMemo* memo,
-                                 int row_step) noexcept {
+                                 const LikelihoodModel& model, EdgeSumMemo* memo, int row_step,
+                                 const EdgeTable* table) {
   LikelihoodParts parts;
-  const EdgeTotal edge = edge_total(obs, samples, sample_count, model, memo);
+  const EdgeTotal edge = edge_total(obs, samples, sample_count, model, memo, table);
   const XorArea area = xor_area(obs, spans, span_count, row_step);
   parts.edge_log = edge.log_sum;
   parts.visible_samples = edge.visible;
@@ -323,7 +345,7 @@ LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* sampl
 }
 
 double log_likelihood(const Observation& obs, const EdgeSample* samples, int sample_count,
-                      const RowSpan* spans, int span_count, const LikelihoodModel& model) noexcept {
+                      const RowSpan* spans, int span_count, const LikelihoodModel& model) {
   return likelihood_parts(obs, samples, sample_count, spans, span_count, model).log_likelihood;
 }
 

@@ -15,29 +15,8 @@ using namespace handtrack;
 
 namespace {
 
+using test_inputs::direct_log_pk;
 using test_inputs::random_mask;
-
-// The formula written out with no precomputed table and no padding:
-// p_k = 1 + 1/(√(2π) σ q λ) Σ_{s: edge at round(x + s n)} exp(-s² / 2σ²).
-double direct_log_pk(const cv::Mat& edges, const cv::Mat& theta, const EdgeSample& s,
-                     const LikelihoodConfig& c) {
-  if (!s.visible) return 0.0;
-  const double scale = 1.0 / (std::sqrt(2.0 * M_PI) * c.sigma_e_px * c.q * c.lambda_per_px);
-  double sum = 0.0;
-  for (int k = -c.search_px; k <= c.search_px; ++k) {
-    const double px = double(s.x_px) + k * double(s.nx), py = double(s.y_px) + k * double(s.ny);
-    const double ix = std::floor(px + 0.5), iy = std::floor(py + 0.5);
-    if (!(ix >= 0 && iy >= 0 && ix < edges.cols && iy < edges.rows)) continue;
-    if (!edges.at<uint8_t>(int(iy), int(ix))) continue;
-    if (c.orientation_gating) {
-      const double t = theta.at<float>(int(iy), int(ix));
-      if (std::abs(std::cos(t) * s.nx + std::sin(t) * s.ny) < std::cos(c.orientation_tolerance_rad))
-        continue;
-    }
-    sum += scale * std::exp(-double(k) * k / (2 * c.sigma_e_px * c.sigma_e_px));
-  }
-  return std::log(1.0 + sum);
-}
 
 EdgeSamples random_samples(int count, int cols, int rows, double margin, std::mt19937& rng) {
   std::uniform_real_distribution<double> ux(-margin, cols + margin), uy(-margin, rows + margin),

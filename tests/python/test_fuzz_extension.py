@@ -419,6 +419,7 @@ LIK_FIELDS = {
     "search_px": st.integers(-5, 100),
     "orientation_gating": st.booleans(),
     "orientation_tolerance_rad": WILD_FLOATS,
+    "edge_table_directions": st.integers(-2, 70),
     "sigma_s": WILD_FLOATS,
     "silhouette_linear": st.booleans(),
     "silhouette_relative": st.booleans(),
@@ -438,6 +439,29 @@ def likelihood_configs(draw):
         cfg = _core.LikelihoodConfig()
     repr(cfg)
     return cfg
+
+
+@FUZZ
+@given(images(sizes=(1, 20)), st.data())
+def test_edge_table(edges, data):
+    pad = data.draw(st.integers(0, 40))
+    fg = np.zeros(edges.shape[:2], np.uint8)
+    obs = call("Observation.from_maps", _core.Observation.from_maps, edges, fg, None, pad)
+    if obs is None:
+        return
+    cfg = data.draw(likelihood_configs())
+    table = call("EdgeTable", _core.EdgeTable, obs, cfg)
+    if table is None:
+        return
+    assert table.directions == cfg.edge_table_directions >= 1
+    d = data.draw(st.integers(-2, table.directions + 2))
+    x, y = data.draw(st.integers(-100, 100)), data.draw(st.integers(-100, 100))
+    v = call("EdgeTable.at", table.at, d, x, y)
+    assert v is not None and np.isfinite(v) and v >= 0
+    args = [data.draw(WILD_FLOATS) for _ in range(4)]
+    v = call("EdgeTable.sum", table.sum, *args)
+    # Off the grid, and for non-finite positions or normals, the sum is 0, not NaN.
+    assert v is not None and np.isfinite(v) and v > -1e-9
 
 
 @FUZZ

@@ -55,8 +55,12 @@ def rendered():
     return model, proj, _core.HandEvaluator(proj), frames
 
 
-def test_batched_equals_per_state_loop_exactly(rendered):
-    _, _, ev, frames = rendered
+@pytest.mark.parametrize("table_directions", [0, 16])
+def test_batched_equals_per_state_loop_exactly(rendered, table_directions):
+    _, proj, ev, frames = rendered
+    if table_directions:
+        cfg = _core.LikelihoodConfig(edge_table_directions=table_directions)
+        ev = _core.HandEvaluator(proj, cfg)
     x, obs = frames[0]
     rng = np.random.default_rng(3)
     states = np.tile(x, (64, 1))

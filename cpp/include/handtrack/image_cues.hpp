@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <opencv2/core.hpp>
 #include <opencv2/video/background_segm.hpp>
 #include <vector>
@@ -101,6 +102,14 @@ class BackgroundSubtractor {
   double learning_rate_ = -1.0;
 };
 
+class EdgeTable;  // edge_table.hpp
+
+// The edge tables built for one observation (edge_table.hpp), on first use.
+struct EdgeTableCache {
+  std::mutex mutex;
+  std::vector<std::shared_ptr<const EdgeTable>> tables;
+};
+
 // Everything the likelihood needs from one frame, computed once. Immutable
 // after construction, so many threads may evaluate against it at once.
 // Class invariant: all maps are width x height (the padded ones have
@@ -122,6 +131,8 @@ struct Observation {
   // share it); 0 for one assembled by hand. Keys per-observation caches
   // (EdgeSumMemo): the maps must not change once built.
   uint64_t id = 0;
+  // Tables derived from the maps on first use, shared by copies (edge_table()).
+  std::shared_ptr<EdgeTableCache> edge_tables = std::make_shared<EdgeTableCache>();
 
   // Edge map from the frame (blur, Sobel, Canny); the foreground is given
   // (nonzero = foreground), e.g. from SkinModel::classify or a background

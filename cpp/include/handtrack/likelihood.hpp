@@ -1,8 +1,9 @@
 // The observation model of Sec. 5: an edge term per projected edge sample and
 // a silhouette term from the XOR of observed foreground and model silhouette,
 // combined in log space (Eq. 5). The kernels read a prepared Observation and
-// a prepared LikelihoodModel, never allocate, never throw, and are safe to
-// call from many threads at once.
+// a prepared LikelihoodModel and are safe to call from many threads at once.
+// They do not allocate or throw, except to build the frame's edge table on
+// first use when the model asks for one (edge_table_directions > 0).
 #pragma once
 
 #include <array>
@@ -14,7 +15,10 @@
 
 namespace handtrack {
 
+class EdgeTable;  // edge_table.hpp
+
 constexpr int kMaxSearchPx = 64;  // largest search half-window W
+constexpr int kMaxEdgeTableDirections = 64;
 
 // All parameters of the likelihood. Defaults: σ_e, q, λ give an edge found
 // exactly on a sample a log-weight of log(1 + 39.9) ≈ 3.7; σ_s puts an XOR
@@ -36,6 +40,12 @@ struct LikelihoodConfig {
   // hand against its background can go either way).
   bool orientation_gating = false;
   double orientation_tolerance_rad = 0.5235987755982988;  // 30°
+  // D > 0: evaluate the edge term from a per-frame table (edge_table.hpp) of
+  // the search's sum at every pixel centre for D normal directions over 180°,
+  // interpolated at each sample, instead of searching 2W + 1 pixels per
+  // sample. 0: the search itself, at the sample's exact position and normal.
+  // Beyond the paper; at most kMaxEdgeTableDirections.
+  int edge_table_directions = 0;
 
   // Sec. 5 silhouette term: log p_s = -(A / σ_s)² / 2 with A the XOR area.
   // silhouette_relative: A = A_xor / max(|F|, silhouette_min_area_px), the
@@ -115,10 +125,10 @@ struct LikelihoodParts {
 
 // Σ_k log p_k over the visible samples.
 double edge_log_likelihood(const Observation& obs, const EdgeSample* samples, int count,
-                           const LikelihoodModel& model) noexcept;
+                           const LikelihoodModel& model);
 // log p_k of every sample (0 for hidden ones) into out[0..count).
 void edge_log_terms(const Observation& obs, const EdgeSample* samples, int count,
-                    const LikelihoodModel& model, double* out) noexcept;
+                    const LikelihoodModel& model, double* out);
 
 // ---- Silhouette term (Sec. 5) ----
 
@@ -143,23 +153,24 @@ double silhouette_log_likelihood(const Observation& obs, const RowSpan* spans, i
 
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
                                  int sample_count, const RowSpan* spans, int span_count,
-                                 const LikelihoodModel& model) noexcept;
+                                 const LikelihoodModel& model);
 // The same, taking the edge sums of the first memo->sums.size() samples from
 // `memo` where known and recording them there where not (same result; the
 // caller keeps the memo valid for obs, model and those samples), and the XOR
 // from every row_step-th row (as xor_count; row_step in [1, 8], unchecked).
+// `table`, if given, is the observation's edge table for this model (the
+// caller's copy of edge_table(obs, model)); ignored if the model asks for none.
 LikelihoodParts likelihood_parts(const Observation& obs, const EdgeSample* samples,
                                  int sample_count, const RowSpan* spans, int span_count,
-                                 const LikelihoodModel& model, EdgeSumMemo* memo,
-                                 int row_step = 1) noexcept;
+                                 const LikelihoodModel& model, EdgeSumMemo* memo, int row_step = 1,
+                                 const EdgeTable* table = nullptr);
 // log p(z | x) = edge_weight Σ_k log p_k + silhouette_weight log p_s.
 double log_likelihood(const Observation& obs, const EdgeSample* samples, int sample_count,
-                      const RowSpan* spans, int span_count, const LikelihoodModel& model) noexcept;
+                      const RowSpan* spans, int span_count, const LikelihoodModel& model);
 // f(x) = -log p(z | x): Eq. 5 in log space (NM compares values only, so
 // minimising -log p is the same search as minimising -p).
 inline double objective(const Observation& obs, const EdgeSample* samples, int sample_count,
-                        const RowSpan* spans, int span_count,
-                        const LikelihoodModel& model) noexcept {
+                        const RowSpan* spans, int span_count, const LikelihoodModel& model) {
   return -log_likelihood(obs, samples, sample_count, spans, span_count, model);
 }
 

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "handtrack/camera.hpp"
@@ -23,6 +24,8 @@
 #include "handtrack/samples.hpp"
 
 namespace handtrack {
+
+class EdgeTable;  // edge_table.hpp
 
 struct ProjectionConfig {
   int num_samples = 200;   // K: edge samples over the whole hand
@@ -115,6 +118,9 @@ struct ProjectedHand {
   std::array<SolidCache, kNumSolids> cache;
   // The edge sums of the reused solids' samples (HandEvaluator), one per sample.
   EdgeSumMemo edge_sums;
+  // The edge table of the last evaluation's observation (HandEvaluator), so
+  // that evaluations look it up without taking the observation's lock.
+  std::shared_ptr<const EdgeTable> edge_table;
   // Scratch for the silhouette: per row, each solid's interval and extents.
   std::vector<int> row_intervals, row_count;
   std::vector<double> row_lo, row_hi;
