@@ -170,6 +170,7 @@ def main() -> None:
             f"{len(states) / tn:>12.0f} {usr:>12.1f} {usr / us1:>7.1f}x"
         )
     palm_reuse(args, figures, rng)
+    edge_table_rows(args, figures, rng)
     shipped_search_models(args, figures, rng)
     print(json.dumps(figures))
 
@@ -205,6 +206,62 @@ def shipped_search_models(args, figures, rng) -> None:
         )
 
 
+def interleaved_us(evaluators, obs, states, rounds):
+    """CPU microseconds per evaluation of each evaluator, asked in turn for `rounds`
+    rounds (the order alternating), the median over rounds; and the median of the
+    per-round ratios first / each (the box is shared, so ratios within a round)."""
+    times = [[] for _ in evaluators]
+    for r in range(rounds):
+        order = range(len(evaluators)) if r % 2 else reversed(range(len(evaluators)))
+        for i in order:
+            t0 = time.process_time()
+            evaluators[i].log_likelihood(obs, states, num_threads=1)
+            times[i].append(time.process_time() - t0)
+    us = [float(np.median(t)) / len(states) * 1e6 for t in times]
+    ratios = [float(np.median(np.array(times[0]) / np.array(t))) for t in times]
+    return us, ratios
+
+
+def edge_table_rows(args, figures, rng) -> None:
+    """The edge term from the per-frame table (LikelihoodConfig.edge_table_directions =
+    16) against the per-sample search, on the K = 200 scene at 320x240, one core:
+    ungated (the defaults of the table above) and gated (the tracker's). The table is
+    a discretisation of the same term, so values agree closely, not exactly; its
+    build, once per frame, is timed on its own."""
+    proj, obs, x = make_scene((320, 240), 200)
+    states = perturbed(x, args.states, rng)
+    ref_us = figures.get("reference_us_per_eval_320x240")
+    for gated in (False, True):
+        search = ht.LikelihoodConfig(orientation_gating=gated)
+        table = ht.LikelihoodConfig(orientation_gating=gated, edge_table_directions=16)
+        evs = [_core.HandEvaluator(proj, c) for c in (search, table)]
+        a, b = (ev.log_likelihood(obs, states, num_threads=1) for ev in evs)
+        # The same term on a grid: the ranking of the states must survive.
+        assert np.corrcoef(a, b)[0, 1] > 0.95, np.corrcoef(a, b)
+        (us_search, us_table), (_, ratio) = interleaved_us(evs, obs, states, 6 * args.repeats)
+        builds = []
+        for _ in range(10):
+            t0 = time.process_time()
+            _core.EdgeTable(obs, table)
+            builds.append(time.process_time() - t0)
+        build_ms = float(np.median(builds)) * 1e3
+        tag = "_gated" if gated else ""
+        figures[f"us_per_eval_1core_320x240_edge_table{tag}"] = round(us_table, 2)
+        figures[f"us_per_eval_1core_320x240_search{tag}"] = round(us_search, 2)
+        figures[f"edge_table_speedup_320x240{tag}"] = round(ratio, 3)
+        figures[f"edge_table_build_ms_320x240{tag}"] = round(build_ms, 2)
+        line = (
+            f"edge table (D = 16, {'gated' if gated else 'ungated'}): {us_search:.2f} -> "
+            f"{us_table:.2f} us/eval, {ratio:.3f}x; build {build_ms:.2f} ms per frame; "
+            f"log p vs the search: r = {np.corrcoef(a, b)[0, 1]:.4f}, "
+            f"mean |diff| {np.abs(a - b).mean():.2f}"
+        )
+        if ref_us and not gated:
+            figures["speedup_vs_reference_320x240_edge_table"] = round(ref_us / us_table, 1)
+            line += f"; {ref_us / us_table:.1f}x the reference"
+        print(line)
+
+
 def palm_reuse(args, figures, rng) -> None:
     """What reusing the palm (ProjectionConfig.reuse_solids) saves where a finger search
     evaluates: the global pose held, the fingers perturbed. Same scene (320x240, K =
@@ -223,20 +280,7 @@ def palm_reuse(args, figures, rng) -> None:
             on.log_likelihood(obs, states, num_threads=1),
             off.log_likelihood(obs, states, num_threads=1),
         )
-        ratios, t_on, t_off = [], [], []
-        for r in range(10 * args.repeats):
-            order = (on, off) if r % 2 else (off, on)
-            t = {}
-            for ev in order:
-                t0 = time.process_time()
-                ev.log_likelihood(obs, states, num_threads=1)
-                t[ev is on] = time.process_time() - t0
-            ratios.append(t[False] / t[True])
-            t_on.append(t[True])
-            t_off.append(t[False])
-        us_on = float(np.median(t_on)) / len(states) * 1e6
-        us_off = float(np.median(t_off)) / len(states) * 1e6
-        ratio = float(np.median(ratios))
+        (us_off, us_on), (_, ratio) = interleaved_us([off, on], obs, states, 10 * args.repeats)
         figures[f"us_per_eval_1core_320x240_{name}_palm_reused"] = round(us_on, 2)
         figures[f"us_per_eval_1core_320x240_{name}_palm_recomputed"] = round(us_off, 2)
         figures[f"palm_reuse_speedup_320x240_{name}"] = round(ratio, 3)

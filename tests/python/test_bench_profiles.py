@@ -77,6 +77,10 @@ def test_likelihood_bench_names_its_figures_and_checks_the_palm_reuse():
         assert f[f"us_per_eval_1core_{tag}"] > 0 and f[f"speedup_vs_reference_{tag}"] > 0, tag
     for name in ("fingers", "mixed"):
         assert f[f"palm_reuse_speedup_320x240_{name}"] > 0, f
+    for tag in ("", "_gated"):  # the script asserts the table ranks states as the search
+        assert f[f"edge_table_speedup_320x240{tag}"] > 0, f
+        assert f[f"edge_table_build_ms_320x240{tag}"] > 0, f
+    assert f["speedup_vs_reference_320x240_edge_table"] > 0, f
     for config in ("fast", "paper_one_pass", "realtime"):  # every configs/*.json
         for states in ("mixed", "held"):
             assert f[f"us_per_eval_1core_320x240_{config}_{states}"] > 0, f
