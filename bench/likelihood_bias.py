@@ -14,6 +14,7 @@ skin model learned on frame 0 from the true pose, as the tracker learns it):
 
     python bench/likelihood_bias.py [--insets 0 0.5 1] [--every 20]
         [--sequences paper palm_rotation fist approach_retreat fast_fingers] [--seed 0]
+        [--likelihood '{"edge_table_directions": 16}']
 
 The last line is one JSON object: `edge_offset_mean_px` (outer samples, edges within
 +-3 px), and per inset `inset{d}_depth_argmax_mm` (mean over frames of the scan's
@@ -94,8 +95,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--frames", type=int, default=150)
     ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
+    ap.add_argument(
+        "--likelihood",
+        type=json.loads,
+        default={},
+        help="LikelihoodConfig fields over the tracker's, e.g. '{\"edge_table_directions\": 16}'",
+    )
     a = ap.parse_args()
     base = TrackerConfig()
+    base = TrackerConfig(likelihood={**base.likelihood, **a.likelihood})
     feasible = load_feasible_space(base, seed=0)
     offsets: list[int] = []
     depth = {d: [] for d in a.insets}
