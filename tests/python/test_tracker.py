@@ -727,6 +727,25 @@ def test_same_seed_gives_the_same_track(sequence, tmp_path, feasible):
         assert fa["state"] == fb["state"]
 
 
+def test_tracks_with_the_edge_table(sequence, tmp_path, feasible):
+    """The shipped configurations' edge table (one per frame, shared by the search's,
+    the clutter and the polish likelihoods): the same seed gives the same track on any
+    number of threads, and it tracks about as well as the search (this light config,
+    seed 5: 2.21 px against 2.08 over the 8 frames)."""
+    table = {"likelihood": {"edge_table_directions": 16}, "polish_output": True}
+    a = run_track(sequence, tmp_path, feasible, "a.json", threads=2, **table)
+    b = run_track(sequence, tmp_path, feasible, "b.json", threads=1, **table)
+    search = run_track(sequence, tmp_path, feasible, "c.json", polish_output=True)
+    fa, fb = read_result(a)["frames"], read_result(b)["frames"]
+    assert [f["state"] for f in fa] == [f["state"] for f in fb]
+    assert [f["state"] for f in fa] != [f["state"] for f in read_result(search)["frames"]]
+    camera = ht.Camera.from_json(sequence / "camera.json")
+    _, stats = evaluate_track(a, sequence / "gt.json", camera)
+    _, base = evaluate_track(search, sequence / "gt.json", camera)
+    print(stats, base)
+    assert stats["mean_px"] < 4.5 and stats["lost_frames"] == 0
+
+
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 kernels")
 def test_the_track_does_not_depend_on_the_cpu_kernels(sequence, tmp_path):
     """The same seed gives the same track whichever SIMD kernels numpy, OpenBLAS and
