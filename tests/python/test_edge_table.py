@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 from handtrack import _core
-from test_likelihood_kernels import ref_log_pk, unit
+from test_likelihood_kernels import ref_log_pk, small_case_config, unit
 
 
 def scene(rng, shape=(24, 31), density=0.15, pad=12):
@@ -23,16 +23,7 @@ def scene(rng, shape=(24, 31), density=0.15, pad=12):
 
 
 def config(directions, gating, **kw):
-    return _core.LikelihoodConfig(
-        sigma_e_px=1.5,
-        q=0.2,
-        lambda_per_px=0.02,
-        search_px=6,
-        orientation_gating=gating,
-        orientation_tolerance_rad=0.4,
-        edge_table_directions=directions,
-        **kw,
-    )
+    return small_case_config(gating, edge_table_directions=directions, **kw)
 
 
 def direction(d, directions):

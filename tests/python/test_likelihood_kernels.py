@@ -230,19 +230,24 @@ def check_edge_terms_against_numpy(rng, shape, density, pad, cfg, k, beyond_px):
     return ref
 
 
-@pytest.mark.parametrize("gating", [False, True])
-@pytest.mark.parametrize("pad", [0, 4, 32])
-@pytest.mark.parametrize("inset", [0.0, 0.75, -2.5])
-def test_edge_term_equals_numpy_on_random_cases(gating, pad, inset):
-    cfg = _core.LikelihoodConfig(
+def small_case_config(gating, **fields):
+    """A likelihood for small random cases: a 6 px window, a 0.4 rad gate if gating."""
+    return _core.LikelihoodConfig(
         sigma_e_px=1.5,
         q=0.2,
         lambda_per_px=0.02,
         search_px=6,
         orientation_gating=gating,
         orientation_tolerance_rad=0.4,
-        edge_inset_px=inset,
+        **fields,
     )
+
+
+@pytest.mark.parametrize("gating", [False, True])
+@pytest.mark.parametrize("pad", [0, 4, 32])
+@pytest.mark.parametrize("inset", [0.0, 0.75, -2.5])
+def test_edge_term_equals_numpy_on_random_cases(gating, pad, inset):
+    cfg = small_case_config(gating, edge_inset_px=inset)
     rng = np.random.default_rng(100 + pad + gating)
     ref = check_edge_terms_against_numpy(rng, (24, 31), 0.2, pad, cfg, k=200, beyond_px=8)
     assert np.count_nonzero(ref) > (20 if gating else 60)  # not vacuous
