@@ -137,6 +137,8 @@ def main() -> None:
     rng = np.random.default_rng(1)
     for size, K in (((320, 240), 100), ((320, 240), 200), ((320, 240), 400), ((640, 480), 200)):
         proj, obs, x = make_scene(size, K)
+        if (size, K) == ((320, 240), 200):
+            scene = proj, obs, x  # the scene of the rows below
         ev = _core.HandEvaluator(proj, cfg)
         states = perturbed(x, args.states, rng)
 
@@ -169,20 +171,20 @@ def main() -> None:
             f"{size[0]}x{size[1]:<4} {K:>4} {us1:>15.2f} {len(states) / t1:>15.0f} "
             f"{len(states) / tn:>12.0f} {usr:>12.1f} {usr / us1:>7.1f}x"
         )
-    palm_reuse(args, figures, rng)
-    edge_table_rows(args, figures, rng)
-    shipped_search_models(args, figures, rng)
+    palm_reuse(args, figures, rng, scene)
+    edge_table_rows(args, figures, rng, scene)
+    shipped_search_models(args, figures, rng, scene)
     print(json.dumps(figures))
 
 
-def shipped_search_models(args, figures, rng) -> None:
+def shipped_search_models(args, figures, rng, scene) -> None:
     """One evaluation as each configs/*.json's search runs it: its edge samples, cap
     polygons, XOR row step and likelihood (gating, edge inset), on the same scene
     (320x240), one core; the global pose perturbed and held (a finger search's)."""
     from handtrack.config import CONFIG_DIR, TrackerConfig
 
     configs = sorted(CONFIG_DIR.glob("*.json"))
-    proj, obs, x = make_scene((320, 240), 200)
+    proj, obs, x = scene
     mixed = perturbed(x, args.states, rng)
     held = held_global(x, args.states, rng)
     print("the search's evaluation in each shipped configuration (320x240, 1 core):")
@@ -222,13 +224,13 @@ def interleaved_us(evaluators, obs, states, rounds):
     return us, ratios
 
 
-def edge_table_rows(args, figures, rng) -> None:
+def edge_table_rows(args, figures, rng, scene) -> None:
     """The edge term from the per-frame table (LikelihoodConfig.edge_table_directions =
     16) against the per-sample search, on the K = 200 scene at 320x240, one core:
     ungated (the defaults of the table above) and gated (the tracker's). The table is
     a discretisation of the same term, so values agree closely, not exactly; its
     build, once per frame, is timed on its own."""
-    proj, obs, x = make_scene((320, 240), 200)
+    proj, obs, x = scene
     states = perturbed(x, args.states, rng)
     ref_us = figures.get("reference_us_per_eval_320x240")
     for gated in (False, True):
@@ -262,12 +264,12 @@ def edge_table_rows(args, figures, rng) -> None:
         print(line)
 
 
-def palm_reuse(args, figures, rng) -> None:
+def palm_reuse(args, figures, rng, scene) -> None:
     """What reusing the palm (ProjectionConfig.reuse_solids) saves where a finger search
     evaluates: the global pose held, the fingers perturbed. Same scene (320x240, K =
     200); the two evaluators give identical values. One core, CPU time of the two
     asked in turn, median of the per-round ratios (the box is shared)."""
-    proj, obs, x = make_scene((320, 240), 200)
+    proj, obs, x = scene
     cfg = ht.LikelihoodConfig()
     off_cfg = ht.ProjectionConfig()
     off_cfg.reuse_solids = False

@@ -43,11 +43,9 @@ def ref_sums(edges, theta, cfg, points, normals):
 
 
 def fields(cfg):
-    names = (
-        "sigma_e_px q lambda_per_px search_px edge_inset_px orientation_gating "
-        "orientation_tolerance_rad edge_table_directions"
-    ).split()
-    return {n: getattr(cfg, n) for n in names}
+    """Every field of a LikelihoodConfig, by name."""
+    names = [n for n in dir(cfg) if not n.startswith("_")]
+    return {n: getattr(cfg, n) for n in names if not callable(getattr(cfg, n))}
 
 
 @pytest.mark.parametrize("gating", [False, True])
