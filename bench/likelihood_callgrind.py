@@ -14,6 +14,9 @@ rendered once natively and cached (--cache); the run under valgrind loads it.
 --circle-tolerance T: each frustum takes the fewest points that keep its cap
 polygons within T px of the circles (default 0.25, the config's; 0: always
 M points).
+--config NAME|PATH evaluates as that tracker configuration's search does (its
+samples, cap polygons, XOR row step, gating, inset and edge table; the table is
+built on the first evaluation, outside --toggle-collect's function).
 --general-hull evaluates with ProjectionConfig.general_hull (the sort +
 monotone-chain outline for frustums) for a before/after in the same tree.
 --hold-global perturbs the fingers only (a finger search's states);
@@ -57,6 +60,11 @@ def main() -> None:
     parser.add_argument("--no-reuse-solids", action="store_true")
     parser.add_argument("--flann-between", action="store_true", help="a kd-tree query between")
     parser.add_argument("--one-at-a-time", action="store_true", help="as --flann-between, no query")
+    parser.add_argument(
+        "--config",
+        help="a TrackerConfig (name or path): its search's projection and likelihood "
+        "(samples, cap polygons, XOR rows, gating, inset, edge table) instead of the defaults",
+    )
     parser.add_argument("--circle-points", type=int, default=16, help="points per cap circle")
     parser.add_argument(
         "--circle-tolerance",
@@ -80,6 +88,12 @@ def main() -> None:
     pc.circle_points = args.circle_points
     if args.circle_tolerance is not None:
         pc.circle_tolerance_px = args.circle_tolerance
+    lc = ht.LikelihoodConfig()
+    if args.config:
+        from handtrack.config import TrackerConfig
+
+        cfg = TrackerConfig.load(args.config)
+        pc, lc = cfg.projection_config(), cfg.likelihood_config()
     proj = ht.Projector(model, bench.synth.make_camera(size), pc)
     skin = ht.SkinModel()
     skin.learn(img, mask)
@@ -87,7 +101,7 @@ def main() -> None:
     states = bench.perturbed(x, args.states, np.random.default_rng(1))
     if args.hold_global:
         states[:, :6] = x[:6]
-    ev = _core.HandEvaluator(proj, ht.LikelihoodConfig())
+    ev = _core.HandEvaluator(proj, lc)
     if args.flann_between or args.one_at_a_time:
         from handtrack.config import TrackerConfig
         from handtrack.pipeline import load_feasible_space

@@ -40,8 +40,9 @@ void bind_projection(py::module_& m) {
       .def_readwrite("near_mm", &ProjectionConfig::near_mm)
       .def_readwrite("occlusion_tolerance_mm", &ProjectionConfig::occlusion_tolerance_mm)
       .def_readwrite("general_hull", &ProjectionConfig::general_hull,
-                     "frustum outlines by the general convex hull instead of the direct merge of "
-                     "the two cap polygons (same result, slower; for tests and benchmarks)")
+                     "frustum outlines by the general convex hull of the two cap polygons "
+                     "instead of the direct outline from the tangent points (within the cap "
+                     "tolerance of it, slower; for tests and benchmarks)")
       .def_readwrite("reuse_solids", &ProjectionConfig::reuse_solids,
                      "reuse a solid's outline, edge samples and silhouette rows between "
                      "evaluations that leave it where it was, as the palm while the global pose "

@@ -125,107 +125,132 @@ void convex_hull_sorted(const HullInput& h, const uint8_t* idx, int n, Outline& 
   write_outline(h, hull.data(), std::clamp(k - 1, 0, kMaxOutlineVertices), out);
 }
 
-// Vertices first..first+m-1 (a cap circle's regular m-gon, projected) in
-// counter-clockwise order (positive area) into ccw[0..m). `cos_view` is the
-// cosine between the cap's axis and its viewing ray: a circle wholly in front
-// of the camera projects to an ellipse whose minor/major ratio is ~|cos_view|,
-// so away from edge-on (>= 1e-3) the projected m-gon is strictly convex with a
-// margin far above rounding (crosses ~1e-3 px^2 against ~1e-11 of error),
-// and one cross of three well-spread vertices gives its orientation. Returns
-// false near edge-on, where the caller takes the general hull.
-bool ccw_cap_cycle(const HullInput& h, int first, int m, double cos_view, uint8_t* ccw) {
-  if (!(std::abs(cos_view) >= 1e-3)) return false;
-  const double t = h.cross(first, first + m / 3, first + (2 * m) / 3);
-  if (t > 0)
-    for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + i);
-  else if (t < 0)
-    for (int i = 0; i < m; ++i) ccw[i] = uint8_t(first + (i == 0 ? 0 : m - i));
-  else
-    return false;
-  return true;
+// Pixel coordinates, depth and cap tag of camera-frame point p as hull input i.
+inline void put(HullInput& h, int i, const Eigen::Vector3d& p, int8_t cap, const Camera& cam) {
+  const double iz = 1.0 / p.z();
+  h.x[i] = cam.fx * p.x() * iz + cam.cx;
+  h.y[i] = cam.fy * p.y() * iz + cam.cy;
+  h.depth[i] = p.z();
+  h.cap[i] = cap;
 }
 
-// The outline of a frustum: the convex hull of its two projected cap
-// polygons P and Q, each already convex and in cyclic order. Instead of a
-// general hull (sort + monotone chain, ~4 crosses per point and all the
-// bookkeeping), a rotating-calipers merge: sweep the outward normal
-// direction once around the circle, taking the edges of P and Q in the order
-// of their normals (one cross per edge decides which comes first); between
-// two consecutive edge normals each polygon's support vertex is fixed, and
-// the hull's is whichever lies further along the normal — the winner can
-// change at most once per interval (the intervals are shorter than pi), and
-// a change is a bridge edge (an outer tangent). One dot product per edge.
-// Handles overlap and containment (an end-on view: one cap always wins).
-// Returns false when a cap is near edge-on (see ccw_cap_cycle) or the sweep looks
-// inconsistent (rounding), so the caller falls back to the general hull.
-bool frustum_outline(const HullInput& h, int m, const std::array<double, 2>& cos_view,
+// The outline of a frustum built directly, without a hull. A frustum is
+// convex, so a point of a cap's rim is on its outline exactly where one of
+// the two faces meeting there (the cap disc, the lateral surface) faces the
+// camera and the other does not. Around the axis u, in the basis (e1, e2) of
+// the cap circles, the lateral surface at angle phi has the outward normal
+// w(phi) - k u (w = cos phi e1 + sin phi e2, k = (rb - ra) / length), and it
+// faces the camera (at the origin) where
+//     g(phi) = n . p = A cos phi + B sin phi + C < 0,
+//     A = e1 . a, B = e2 . a, C = ra - k u . a,
+// the same along the whole generator line at phi. g = 0 at the two lateral
+// tangent points T+ (g falling through 0) and T-, the ends of the two
+// generators that bound the outline. So each cap contributes one arc of its
+// rim between T+ and T- (the side where g < 0 if the cap faces away from the
+// camera, g > 0 if it faces it), sampled at the cap polygon's angles strictly
+// inside the arc, and the outline is: cap a's arc, the generator at its end,
+// cap b's arc, the other generator. That is about half the points of the
+// hull of both cap polygons, no sort or merge, and exact tangent points.
+//
+// e1 is perpendicular to the axis and to the viewing ray of the axis'
+// midpoint, so A = 0 up to rounding, B = -|u x mid| < 0, and the arcs lie
+// around the angles pi/2 (g < 0) and 3 pi/2 (g > 0): each is scanned from the
+// cap polygon angle at or after the other one's centre, which keeps its
+// points in increasing angle. Returns false where this cannot decide (a cap
+// near edge-on, the axis nearly along the viewing ray with both rims whole,
+// A not negligible) and the caller takes the general hull.
+bool frustum_outline(const Solid& s, const Eigen::Vector3d& u, const Eigen::Vector3d& e1,
+                     const Eigen::Vector3d& e2, int m, const double* cos_m, const double* sin_m,
+                     const std::array<double, 2>& cos_view, const Camera& cam, HullInput& h,
                      Outline& out) {
-  std::array<uint8_t, kMaxOutlineVertices / 2> P, Q;
-  if (!ccw_cap_cycle(h, 0, m, cos_view[0], P.data()) ||
-      !ccw_cap_cycle(h, m, m, cos_view[1], Q.data()))
-    return false;
-  std::array<double, kMaxOutlineVertices / 2> pdx, pdy, qdx, qdy;
-  for (int i = 0; i < m; ++i) {
-    const int i1 = i + 1 == m ? 0 : i + 1;
-    pdx[i] = h.x[P[i1]] - h.x[P[i]];
-    pdy[i] = h.y[P[i1]] - h.y[P[i]];
-    qdx[i] = h.x[Q[i1]] - h.x[Q[i]];
-    qdy[i] = h.y[Q[i1]] - h.y[Q[i]];
-  }
-  // Start at P's edge 0, normal n0 = (dy, -dx); Q's support vertex there.
-  const double n0x = h.y[P[1]] - h.y[P[0]], n0y = h.x[P[0]] - h.x[P[1]];
-  int j0 = 0;
-  {
-    const double nx = n0x, ny = n0y;
-    double best = -std::numeric_limits<double>::infinity();
-    for (int j = 0; j < m; ++j) {
-      const double v = nx * h.x[Q[j]] + ny * h.y[Q[j]];
-      if (v > best) {
-        best = v;
-        j0 = j;
-      }
-    }
-  }
-  std::array<uint8_t, kMaxOutlineVertices + 1> hull;
+  // A cap seen nearly edge-on projects to a sliver whose arc points are
+  // collinear to rounding: the general hull sorts that out.
+  if (!(std::abs(cos_view[0]) >= 1e-3) || !(std::abs(cos_view[1]) >= 1e-3)) return false;
+  const double k = (s.rb - s.ra) / (s.b - s.a).norm();
+  const double A = e1.dot(s.a), B = e2.dot(s.a), C = s.ra - k * u.dot(s.a);
+  const double R = std::sqrt(A * A + B * B);
+  if (!(R > 1e-9 * s.a.norm()) || !(std::abs(A) <= 1e-9 * R)) return false;
+  // Whether each cap's arc is where the lateral surface faces the camera
+  // (g < 0): where the cap disc itself faces away (outward normals -u at a, u at b).
+  const std::array<bool, 2> arc_front = {!(u.dot(s.a) > 0), !(u.dot(s.b) < 0)};
   int n = 0;
-  int ip = 0, jq = 0, jc = j0;              // P edges done, Q edges done, Q's current vertex
-  int p = P[0], q = Q[j0];                  // current support vertices
-  auto ahead = [&](double nx, double ny) {  // > 0: P's support beats Q's along n
-    return nx * (h.x[p] - h.x[q]) + ny * (h.y[p] - h.y[q]);
+  auto rim = [&](int cap, double c, double sn) {  // the rim point at angle (cos, sin)
+    const Eigen::Vector3d& centre = cap ? s.b : s.a;
+    const double r = cap ? s.rb : s.ra;
+    put(h, n++, centre + (c * r) * e1 + (sn * r) * e2, int8_t(cap), cam);
   };
-  bool p_wins = ahead(n0x, n0y) >= 0;
-  hull[n++] = uint8_t(p_wins ? p : q);
-  while (ip < m || jq < m) {
-    const bool p_edge =
-        jq == m || (ip < m && pdx[ip] * qdy[jc] - pdy[ip] * qdx[jc] >= 0);  // P's normal first
-    const double s = p_edge ? ahead(pdy[ip], -pdx[ip]) : ahead(qdy[jc], -qdx[jc]);
-    if (n + 2 > 2 * m + 1) return false;  // more vertices than a hull can have: rounding
-    if (s > 0 && !p_wins) {
-      p_wins = true;
-      hull[n++] = uint8_t(p);
-    } else if (s < 0 && p_wins) {
-      p_wins = false;
-      hull[n++] = uint8_t(q);
-    }
-    if (p_edge) {
-      p = P[++ip == m ? 0 : ip];
-      if (p_wins) hull[n++] = uint8_t(p);
-    } else {
-      ++jq;
-      jc = jc + 1 == m ? 0 : jc + 1;
-      q = Q[jc];
-      if (!p_wins) hull[n++] = uint8_t(q);
-    }
+  std::array<double, kMaxOutlineVertices / 2> g;
+  int behind = 0, facing = 0;  // polygon angles where the lateral surface faces away / the camera
+  for (int i = 0; i < m; ++i) {
+    g[i] = A * cos_m[i] + B * sin_m[i] + C;
+    facing += g[i] < 0;
+    behind += g[i] > 0;
   }
-  if (n > 1 && hull[n - 1] == hull[0]) --n;  // the sweep ends where it began
-  if (n < 3) return false;
-  // Start at the (x, y)-smallest vertex, as the monotone chain does, so the
-  // edge samples (placed by arc length from vertex 0) are the same.
+  // Two arcs of up to m points and four tangent points must fit.
+  if ((arc_front[0] ? facing : behind) + (arc_front[1] ? facing : behind) + 4 > kMaxOutlineVertices)
+    return false;
+  if (!(R > std::abs(C) * (1 + 1e-12))) {
+    // No tangent points (the axis close to the viewing ray): the lateral
+    // surface faces the camera everywhere (C < 0) or nowhere, and the outline
+    // is the one rim that lies wholly on it.
+    const bool lateral_front = C < 0;
+    if (arc_front[0] == lateral_front && arc_front[1] == lateral_front) return false;
+    const int whole = arc_front[0] == lateral_front ? 0 : arc_front[1] == lateral_front ? 1 : -1;
+    if (whole < 0) return false;
+    for (int i = 0; i < m; ++i) rim(whole, cos_m[i], sin_m[i]);
+  } else {
+    // T+- at psi +- delta, (cos psi, sin psi) = (A, B) / R, cos delta = -C / R.
+    const double cp = A / R, sp = B / R, cd = -C / R, sd = std::sqrt(1 - cd * cd);
+    const std::array<double, 2> t_plus = {cp * cd - sp * sd, sp * cd + cp * sd};
+    const std::array<double, 2> t_minus = {cp * cd + sp * sd, sp * cd - cp * sd};
+    // Table angles within this much of a tangent point are left to it.
+    const double margin = 1e-9 * R;
+    // One cap's arc: its start tangent, the polygon angles inside, its end
+    // tangent (a front arc runs T+ -> T-, a back arc T- -> T+), reversed on request.
+    auto arc = [&](int cap, bool reverse) {
+      const bool front = arc_front[cap];
+      const auto& first = front ? t_plus : t_minus;
+      const auto& last = front ? t_minus : t_plus;
+      const auto& t0 = reverse ? last : first;
+      const auto& t1 = reverse ? first : last;
+      rim(cap, t0[0], t0[1]);
+      // The scan starts at the polygon angle at or after 3 pi/2 (front arcs)
+      // or pi/2 (back arcs), the centre of the other arc.
+      const int start = front ? (3 * m + 3) / 4 % m : (m + 3) / 4 % m;
+      const int from = n;
+      for (int j = 0; j < m; ++j) {
+        const int i = start + j < m ? start + j : start + j - m;
+        if (front ? g[i] < -margin : g[i] > margin) rim(cap, cos_m[i], sin_m[i]);
+      }
+      if (reverse) {
+        std::reverse(h.x.begin() + from, h.x.begin() + n);
+        std::reverse(h.y.begin() + from, h.y.begin() + n);
+        std::reverse(h.depth.begin() + from, h.depth.begin() + n);
+      }
+      rim(cap, t1[0], t1[1]);
+    };
+    // Cap b's arc starts where cap a's ends unless both are front arcs (neither
+    // cap faces the camera; both cannot): then it is walked backwards.
+    const bool both_front = arc_front[0] && arc_front[1];
+    arc(0, false);
+    arc(1, both_front);
+  }
+  // Counter-clockwise (positive shoelace area in pixel coordinates), from the
+  // (x, y)-smallest vertex, as the general hull gives it.
+  double area2 = 0;
   int first = 0;
-  for (int i = 1; i < n; ++i)
-    if (h.less(hull[i], hull[first])) first = i;
-  std::rotate(hull.begin(), hull.begin() + first, hull.begin() + n);
-  write_outline(h, hull.data(), n, out);
+  for (int i = 0, j = n - 1; i < n; j = i++) {
+    area2 += h.x[j] * h.y[i] - h.x[i] * h.y[j];
+    if (h.less(i, first)) first = i;
+  }
+  if (!(area2 > 0) && !(area2 < 0)) return false;
+  std::array<uint8_t, kMaxOutlineVertices> idx;
+  const int dir = area2 > 0 ? 1 : -1;
+  for (int i = 0, v = first; i < n; ++i) {
+    idx[i] = uint8_t(v);
+    v = dir == 1 ? (v + 1 == n ? 0 : v + 1) : (v == 0 ? n - 1 : v - 1);
+  }
+  write_outline(h, idx.data(), n, out);
   return true;
 }
 
@@ -570,22 +595,13 @@ void Projector::project(const double* state, ProjectedHand& out) const {
 }
 
 void Projector::compute_outlines(ProjectedHand& out) const {
-  // Frustums: the direct merge of the two convex cap polygons
-  // (frustum_outline). The palm slab, and frustums where that merge declines
-  // (an edge-on cap) or config.general_hull asks for it: each cap circle is
-  // sorted by (x, y) in linear time and the two merged, the monotone chain's
-  // input (no O(n log n) sort of all 2m points).
+  // Frustums: the outline built directly from the lateral tangent points and
+  // the cap arcs between them (frustum_outline). The palm slab, and frustums
+  // where that declines or config.general_hull asks for it: the general
+  // convex hull of the corners or of the two cap polygons.
   HullInput h;
   std::array<std::array<uint8_t, kMaxOutlineVertices / 2>, 2> caps;
   std::array<uint8_t, kMaxOutlineVertices> order;
-  const double fx = camera_.fx, fy = camera_.fy, cx = camera_.cx, cy = camera_.cy;
-  auto add = [&](int i, const Eigen::Vector3d& p, int8_t cap) {
-    const double iz = 1.0 / p.z();
-    h.x[i] = fx * p.x() * iz + cx;
-    h.y[i] = fy * p.y() * iz + cy;
-    h.depth[i] = p.z();
-    h.cap[i] = cap;
-  };
   for (int si = 0; si < kNumSolids; ++si) {
     const Solid& s = out.pose.solids[si];
     Outline& o = out.outlines[si];
@@ -621,7 +637,7 @@ void Projector::compute_outlines(ProjectedHand& out) const {
       for (const auto& c : s.corners) z_min = std::min(z_min, c.z());
       if (z_min >= config_.near_mm) {
         for (const auto& c : s.corners) {
-          add(n, c, -1);
+          put(h, n, c, -1, camera_);
           order[n] = uint8_t(n);
           ++n;
         }
@@ -630,32 +646,34 @@ void Projector::compute_outlines(ProjectedHand& out) const {
     } else {
       const Eigen::Vector3d u = (s.b - s.a).normalized();
       const Eigen::Vector3d mid = 0.5 * (s.a + s.b);
-      // e1 perpendicular to the axis and to the viewing ray: the lateral
-      // tangent points sit at angles 0 and pi of every cap circle.
+      // e1 perpendicular to the axis and to the viewing ray of the midpoint
+      // (frustum_outline relies on it); e2 completes the cap circles' basis.
       Eigen::Vector3d e1 = u.cross(mid);
       if (e1.squaredNorm() < 1e-18) e1 = u.unitOrthogonal();
       e1.normalize();
       const Eigen::Vector3d e2 = u.cross(e1);
-      const int m = cap_points(s);
-      const double* cos_m = cos_.data() + circle_offset_[m];
-      const double* sin_m = sin_.data() + circle_offset_[m];
-      std::array<double, 2> cos_view;
-      for (int cap = 0; cap < 2; ++cap) {
-        const Eigen::Vector3d& c = cap ? s.b : s.a;
-        const double r = cap ? s.rb : s.ra;
-        cos_view[cap] = u.dot(c) / c.norm();
-        const Eigen::Vector3d r1 = r * e1, r2 = r * e2;
-        for (int i = 0; i < m; ++i) {
-          const Eigen::Vector3d p = c + cos_m[i] * r1 + sin_m[i] * r2;
-          z_min = std::min(z_min, p.z());
-          add(cap * m + i, p, int8_t(cap));
-        }
-      }
-      if (z_min >= config_.near_mm && !config_.general_hull && frustum_outline(h, m, cos_view, o)) {
-        o.z_min_mm = z_min;
-        continue;
-      }
+      // The nearest point of the solid is on a cap rim: c.z - r |(e1.z, e2.z)|.
+      const double rim_z = std::sqrt(e1.z() * e1.z() + e2.z() * e2.z());
+      z_min = std::min(s.a.z() - s.ra * rim_z, s.b.z() - s.rb * rim_z);
       if (z_min >= config_.near_mm) {
+        const int m = cap_points(s);
+        const double* cos_m = cos_.data() + circle_offset_[m];
+        const double* sin_m = sin_.data() + circle_offset_[m];
+        const std::array<double, 2> cos_view = {u.dot(s.a) / s.a.norm(), u.dot(s.b) / s.b.norm()};
+        if (!config_.general_hull &&
+            frustum_outline(s, u, e1, e2, m, cos_m, sin_m, cos_view, camera_, h, o)) {
+          o.z_min_mm = z_min;
+          continue;
+        }
+        // The general hull of the two cap polygons: each sorted by (x, y) in
+        // linear time and the two merged, the monotone chain's input.
+        for (int cap = 0; cap < 2; ++cap) {
+          const Eigen::Vector3d& c = cap ? s.b : s.a;
+          const double r = cap ? s.rb : s.ra;
+          const Eigen::Vector3d r1 = r * e1, r2 = r * e2;
+          for (int i = 0; i < m; ++i)
+            put(h, cap * m + i, c + cos_m[i] * r1 + sin_m[i] * r2, int8_t(cap), camera_);
+        }
         sorted_from_cycle(h, 0, m, caps[0].data());
         sorted_from_cycle(h, m, m, caps[1].data());
         std::merge(caps[0].begin(), caps[0].begin() + m, caps[1].begin(), caps[1].begin() + m,

@@ -1,11 +1,14 @@
-// Projection: the direct frustum outline (merge of the two convex cap
-// polygons) against the general convex hull of the same points
-// (ProjectionConfig::general_hull), over random in-limit states and camera
-// poses, end-on and edge-on views and solids at the near plane.
+// Projection: the direct frustum outline (lateral tangent points and the cap
+// arcs between them) against the general convex hull of dense (64-point) cap
+// polygons (ProjectionConfig::general_hull), over random in-limit states and
+// camera poses, end-on and edge-on views and solids at the near plane.
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <limits>
 #include <random>
 #include <string>
 
@@ -84,91 +87,124 @@ State view_solid(const HandModel& model, State x, int si, double anchor, double 
 }
 
 struct Counts {
-  int compared = 0, projected_solids = 0, failures = 0;
+  int compared = 0, projected_solids = 0, direct_vertices = 0, failures = 0;
+  double worst_ratio = 0;  // of a distance to its bound
 };
 
-// Outlines and edge samples of `fast` and `general` agree for state x.
-void expect_same(const Projector& fast, const Projector& general, const State& x,
-                 const std::string& what, Counts& counts) {
+// Perspective spaces a cap polygon's image unevenly (most near the camera),
+// so the sagitta of the bounding radius is not a strict bound: twice it. A
+// wrong arc is off by the cap's diameter, several times more.
+constexpr double kSlack = 2.0;
+
+// Distance from p to the boundary of polygon o.
+double boundary_distance(const Outline& o, const Eigen::Vector2d& p) {
+  double best = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < o.size; ++i) {
+    const Eigen::Vector2d& a = o.px[i];
+    const Eigen::Vector2d d = o.px[i + 1 == o.size ? 0 : i + 1] - a;
+    const double t =
+        d.squaredNorm() > 0 ? std::clamp((p - a).dot(d) / d.squaredNorm(), 0.0, 1.0) : 0;
+    best = std::min(best, (a + t * d - p).norm());
+  }
+  return best;
+}
+
+// How far an m-gon inscribed in the solid's cap circles can lie from them in
+// the image: a bound on the caps' image radius (their bounding spheres, as
+// Projector::cap_points takes it) times the sagitta 1 - cos(pi / m).
+double sagitta_px(const Solid& s, const Camera& cam, int m) {
+  auto radius_px = [](const Eigen::Vector3d& c, double r) {
+    const double z = c.z() - r;
+    return r * c.norm() / (z * c.z());
+  };
+  return std::max(cam.fx, cam.fy) * std::max(radius_px(s.a, s.ra), radius_px(s.b, s.rb)) *
+         (1 - std::cos(M_PI / m));
+}
+
+// The direct outlines of `direct` (circle_points m) for state x: convex,
+// counter-clockwise and within the two polygons' sagittas of the general hull
+// of `dense`'s 64-point caps (both inscribed in the true outline), both ways:
+// each polygon's vertices near the other's boundary. The same solids are
+// dropped at the near plane.
+void expect_close(const Projector& direct, const Projector& dense, const State& x,
+                  const std::string& what, Counts& counts) {
   if (x[5] < dof_lower()[5]) return;  // wrist behind the camera: not a valid state
   ProjectedHand a, b;
-  fast.project(x.data(), a);
-  general.project(x.data(), b);
+  direct.project(x.data(), a);
+  dense.project(x.data(), b);
   ++counts.compared;
-  const int before = counts.failures;
   auto fail = [&](const std::string& msg) {
     if (++counts.failures <= 10) ADD_FAILURE() << what << ": " << msg;
   };
-  for (int si = 0; si < kNumSolids; ++si) {
+  const int m = direct.config().circle_points;
+  for (int si = 1; si < kNumSolids; ++si) {  // the frustums
     const Outline &p = a.outlines[si], &q = b.outlines[si];
-    if (p.size != q.size) {
-      fail("solid " + std::to_string(si) + ": " + std::to_string(p.size) + " vs " +
-           std::to_string(q.size) + " vertices");
+    const std::string tag = "solid " + std::to_string(si);
+    if ((p.size >= 3) != (q.size >= 3)) {
+      fail(tag + ": projected by one and not the other");
       continue;
     }
-    counts.projected_solids += p.size >= 3;
-    for (int i = 0; i < p.size; ++i)
-      if ((p.px[i] - q.px[i]).norm() > 1e-9 || p.depth_mm[i] != q.depth_mm[i] ||
-          p.cap[i] != q.cap[i]) {
-        fail("solid " + std::to_string(si) + " vertex " + std::to_string(i) + " differs");
+    if (p.size < 3) continue;
+    ++counts.projected_solids;
+    counts.direct_vertices += p.size;
+    for (int i = 0; i < p.size; ++i) {
+      const Eigen::Vector2d &u = p.px[i], &v = p.px[i + 1 == p.size ? 0 : i + 1],
+                            &w = p.px[(i + 2) % p.size];
+      if ((v - u).x() * (w - u).y() - (v - u).y() * (w - u).x() < -1e-9 * (1 + p.perimeter_px)) {
+        fail(tag + ": not convex counter-clockwise at vertex " + std::to_string(i));
         break;
       }
-    if (std::abs(p.perimeter_px - q.perimeter_px) > 1e-9 * std::max(1.0, q.perimeter_px) ||
-        p.x_min != q.x_min || p.x_max != q.x_max || p.y_min != q.y_min || p.y_max != q.y_max)
-      fail("solid " + std::to_string(si) + ": perimeter or bounding box differs");
-  }
-  if (counts.failures > before) return;
-  ASSERT_EQ(a.samples.size(), b.samples.size());
-  for (size_t k = 0; k < a.samples.size(); ++k) {
-    const EdgeSample &s = a.samples[k], &t = b.samples[k];
-    if (std::abs(double(s.x_px) - t.x_px) > 1e-9 || std::abs(double(s.y_px) - t.y_px) > 1e-9 ||
-        s.nx != t.nx || s.ny != t.ny || s.depth_mm != t.depth_mm || s.visible != t.visible ||
-        s.solid != t.solid) {
-      fail("edge sample " + std::to_string(k) + " differs");
-      break;
     }
-  }
-  EXPECT_EQ(a.num_visible, b.num_visible) << what;
-  ASSERT_EQ(a.silhouette.size(), b.silhouette.size()) << what;
-  for (size_t i = 0; i < a.silhouette.size(); ++i) {
-    const RowSpan &s = a.silhouette[i], &t = b.silhouette[i];
-    if (s.y != t.y || s.x_begin != t.x_begin || s.x_end != t.x_end) {
-      fail("silhouette span " + std::to_string(i) + " differs");
-      break;
-    }
+    const Solid& s = a.pose.solids[si];
+    const double fine = sagitta_px(s, direct.camera(), 64),
+                 coarse = sagitta_px(s, direct.camera(), m);
+    double worst_in = 0, worst_out = 0;
+    for (int i = 0; i < p.size; ++i) worst_in = std::max(worst_in, boundary_distance(q, p.px[i]));
+    for (int i = 0; i < q.size; ++i) worst_out = std::max(worst_out, boundary_distance(p, q.px[i]));
+    const double bound = coarse + fine, worst = std::max(worst_in, worst_out);
+    counts.worst_ratio = std::max(counts.worst_ratio, worst / bound);
+    if (worst > kSlack * bound + 1e-6)
+      fail(tag + ": " + std::to_string(worst_in) + " / " + std::to_string(worst_out) +
+           " px from the dense hull / it from this, bound " + std::to_string(bound));
   }
 }
 
 struct Scene {
   HandModel model{HandShape::from_hand_length(185)};
   Camera cam{320, 240, 300, 300, 159.5, 119.5};
-  ProjectionConfig fast_cfg, general_cfg;
+  ProjectionConfig direct_cfg, dense_cfg;
   Scene(int circle_points = 16) {
-    fast_cfg.circle_points = general_cfg.circle_points = circle_points;
-    general_cfg.general_hull = true;
+    direct_cfg.circle_points = circle_points;
+    dense_cfg.circle_points = 64;
+    direct_cfg.circle_tolerance_px = dense_cfg.circle_tolerance_px = 0;  // every cap m points
+    dense_cfg.general_hull = true;
   }
 };
 
 }  // namespace
 
-TEST(FrustumOutline, EqualsGeneralHullOnRandomStatesAndCameraPoses) {
+TEST(FrustumOutline, MatchesDenseGeneralHullOnRandomStatesAndCameraPoses) {
   for (int m : {4, 7, 16, 33, 64}) {
     Scene st(m);
-    Projector fast(st.model, st.cam, st.fast_cfg), general(st.model, st.cam, st.general_cfg);
+    Projector direct(st.model, st.cam, st.direct_cfg), dense(st.model, st.cam, st.dense_cfg);
     std::mt19937 rng(1234 + m);
     Counts counts;
     const int n = m == 16 ? 3000 : 500;
     for (int i = 0; i < n; ++i)
-      expect_same(fast, general, random_state(rng),
-                  "m=" + std::to_string(m) + " state " + std::to_string(i), counts);
+      expect_close(direct, dense, random_state(rng),
+                   "m=" + std::to_string(m) + " state " + std::to_string(i), counts);
     EXPECT_EQ(counts.failures, 0) << "m=" << m;
+    std::printf("m=%d: worst distance / bound %.3f, %.1f vertices per outline\n", m,
+                counts.worst_ratio, double(counts.direct_vertices) / counts.projected_solids);
     EXPECT_GT(counts.projected_solids, 10 * counts.compared);  // most solids in front
+    // About half of each cap polygon plus the four tangent points.
+    EXPECT_LE(double(counts.direct_vertices) / counts.projected_solids, m + 4) << "m=" << m;
   }
 }
 
-TEST(FrustumOutline, EqualsGeneralHullEndOnEdgeOnAndNearPlane) {
+TEST(FrustumOutline, MatchesDenseGeneralHullEndOnEdgeOnAndNearPlane) {
   Scene st;
-  Projector fast(st.model, st.cam, st.fast_cfg), general(st.model, st.cam, st.general_cfg);
+  Projector direct(st.model, st.cam, st.direct_cfg), dense(st.model, st.cam, st.dense_cfg);
   std::mt19937 rng(99);
   std::uniform_int_distribution<int> solid(1, kNumSolids - 1);
   Counts counts;
@@ -181,22 +217,23 @@ TEST(FrustumOutline, EqualsGeneralHullEndOnEdgeOnAndNearPlane) {
     for (double t : tilts) {
       const std::string tag = "state " + std::to_string(i) + " solid " + std::to_string(si);
       // End-on (the axis along the viewing ray), from either side.
-      expect_same(fast, general, view_solid(st.model, x, si, 0.5, t, d, rng),
-                  tag + " end-on tilt " + std::to_string(t), counts);
-      expect_same(fast, general, view_solid(st.model, x, si, 0.5, M_PI - t, d, rng),
-                  tag + " end-on (distal first) tilt " + std::to_string(t), counts);
+      expect_close(direct, dense, view_solid(st.model, x, si, 0.5, t, d, rng),
+                   tag + " end-on tilt " + std::to_string(t), counts);
+      expect_close(direct, dense, view_solid(st.model, x, si, 0.5, M_PI - t, d, rng),
+                   tag + " end-on (distal first) tilt " + std::to_string(t), counts);
       // A cap seen edge-on (its plane through the camera centre).
-      expect_same(fast, general, view_solid(st.model, x, si, 0, M_PI / 2 - t, d, rng),
-                  tag + " proximal cap edge-on " + std::to_string(t), counts);
-      expect_same(fast, general, view_solid(st.model, x, si, 1, M_PI / 2 + t, d, rng),
-                  tag + " distal cap edge-on " + std::to_string(t), counts);
+      expect_close(direct, dense, view_solid(st.model, x, si, 0, M_PI / 2 - t, d, rng),
+                   tag + " proximal cap edge-on " + std::to_string(t), counts);
+      expect_close(direct, dense, view_solid(st.model, x, si, 1, M_PI / 2 + t, d, rng),
+                   tag + " distal cap edge-on " + std::to_string(t), counts);
     }
     // Solids straddling and just beyond the near plane (10 mm).
     for (double dn : {9.0, 10.0, 10.5, 12.0, 20.0})
-      expect_same(fast, general, view_solid(st.model, x, si, 0.5, 0.3, dn, rng),
-                  "state " + std::to_string(i) + " near plane " + std::to_string(dn), counts);
+      expect_close(direct, dense, view_solid(st.model, x, si, 0.5, 0.3, dn, rng),
+                   "state " + std::to_string(i) + " near plane " + std::to_string(dn), counts);
   }
   EXPECT_EQ(counts.failures, 0);
+  std::printf("worst distance / bound %.3f\n", counts.worst_ratio);
   EXPECT_GT(counts.compared, 7000);
 }
 

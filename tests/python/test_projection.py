@@ -84,21 +84,37 @@ def test_batched_edge_samples_equal_per_state(projector, poses):
             np.testing.assert_array_equal(batched[key][i], one[key][0])
 
 
-def test_general_hull_switch_gives_the_same_projection(projector, poses):
-    # ProjectionConfig.general_hull: frustum outlines by sort + monotone chain
-    # instead of the direct cap merge; same outlines, samples and silhouette
+def _hausdorff_px(p, q):
+    """Symmetric Hausdorff distance between the boundaries of two convex polygons (px),
+    by OpenCV's pointPolygonTest from each one's vertices to the other's boundary."""
+
+    def one_way(a, b):
+        contour = b.astype(np.float32).reshape(-1, 1, 2)
+        return max(abs(cv2.pointPolygonTest(contour, (float(u), float(v)), True)) for u, v in a)
+
+    return max(one_way(p, q), one_way(q, p))
+
+
+def test_general_hull_switch_gives_the_same_outlines_within_the_tolerance(projector, poses):
+    # ProjectionConfig.general_hull: frustum outlines as the convex hull of the two cap
+    # polygons instead of the direct outline (tangent points and cap arcs). Both are
+    # inscribed in the true outline within circle_tolerance_px (0.25 px), so they lie
+    # within twice that of each other, and the silhouettes differ on rim pixels only
     # (tests/cpp/test_projection.cpp covers end-on and edge-on views).
     cfg = ht.ProjectionConfig()
     assert cfg.general_hull is False
     cfg.general_hull = True
     general = ht.Projector(projector.model, CAM, cfg)
-    a, b = projector.edge_samples(poses), general.edge_samples(poses)
-    for key in ("points_px", "normals", "visible", "depth_mm"):
-        np.testing.assert_array_equal(a[key], b[key])
+    tol = 2 * cfg.circle_tolerance_px
     for x in poses[:10]:
-        for p, q in zip(projector.outlines(x), general.outlines(x)):
-            np.testing.assert_array_equal(p, q)
-        np.testing.assert_array_equal(projector.silhouette(x), general.silhouette(x))
+        for si, (p, q) in enumerate(zip(projector.outlines(x), general.outlines(x))):
+            assert len(p) == len(q) == 0 or _hausdorff_px(p, q) <= tol + 1e-6, si
+        a, b = projector.silhouette(x), general.silhouette(x)
+        rim = cv2.morphologyEx(a, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0
+        assert not np.any((a != b) & ~rim)
+    ea, eb = projector.edge_samples(poses), general.edge_samples(poses)
+    np.testing.assert_array_equal(ea["solid"], eb["solid"])
+    assert np.mean(ea["visible"] == eb["visible"]) > 0.99
 
 
 @pytest.mark.parametrize("tol", [0.25, 0.5, 1.0])

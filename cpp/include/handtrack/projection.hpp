@@ -2,14 +2,15 @@
 // as a convex polygon, K edge samples with outward normals and
 // self-occlusion, and the model silhouette as row spans.
 //
-// Why convex hulls: a frustum is the convex hull of its two cap discs, and a
+// A frustum is convex, and its outline is made of the two generator lines
+// through the lateral tangent points and, between them, one arc of each cap
+// rim (where exactly one of the two faces meeting at the rim faces the
+// camera). The tangent points are solved for exactly; each arc is sampled at
+// the angles of a regular m-gon (`circle_points`, or fewer within
+// `circle_tolerance_px`), so the outline is inscribed in the true one. The
+// palm slab's outline is the 2-D convex hull of its projected corners (a
 // perspective projection maps the hull of points in front of the camera to
-// the hull of their images, so the exact outline of a solid is the 2-D
-// convex hull of its projected cap circles (or slab corners). Sampling each
-// cap circle at m points (`circle_points`, or fewer within
-// `circle_tolerance_px`) makes the polygon exact at those points; the lateral
-// tangent points are sampled exactly (the circle basis is aligned with the
-// viewing ray).
+// the hull of their images).
 #pragma once
 
 #include <Eigen/Core>
@@ -40,9 +41,11 @@ struct ProjectionConfig {
   double near_mm = 10.0;                // solids with any point closer than this are dropped
   double occlusion_tolerance_mm = 0.5;  // a solid must be this much nearer to hide a sample
   // Frustum outlines by the general convex hull of the 2m cap points (sort +
-  // monotone chain) instead of the direct merge of the two convex cap
-  // polygons. Same outlines (tests compare the two), only slower: for tests
-  // and benchmarks. The palm slab always uses the general hull.
+  // monotone chain) instead of the direct outline (tangent points and cap
+  // arcs). Both are inscribed in the true outline within the cap polygons'
+  // tolerance (tests compare the two); the hull is slower and misses the
+  // tangent points: for tests and benchmarks. The palm slab, and a frustum
+  // with a cap seen nearly edge-on, always take the general hull.
   bool general_hull = false;
   // Reuse a solid's outline, sample points and rows between calls while its
   // geometry is unchanged (SolidCache): the palm while the global pose is
