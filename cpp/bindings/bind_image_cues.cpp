@@ -198,6 +198,17 @@ void bind_image_cues(py::module_& m) {
           py::arg("pad_px") = 32,
           "From precomputed maps: edges, foreground (H, W) nonzero = set; orientation (H, W) "
           "gradient direction in radians, read at edge pixels only.")
+      .def(
+          "with_foreground",
+          [](const Observation& self, const py::array& foreground) {
+            py::array fg_holder;
+            const cv::Mat fg = mask_view(foreground, "foreground", fg_holder);
+            py::gil_scoped_release release;
+            return self.with_foreground(fg);
+          },
+          py::arg("foreground"),
+          "The same edges, orientation and edge tables (shared) with another foreground "
+          "(H, W) nonzero = foreground; reference_area_px 0.")
       .def_readonly("width", &Observation::width)
       .def_readonly("height", &Observation::height)
       .def_readonly("pad_px", &Observation::pad_px)

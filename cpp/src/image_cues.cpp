@@ -415,6 +415,16 @@ Observation Observation::from_maps(const cv::Mat& edges, const cv::Mat& foregrou
   return obs;
 }
 
+Observation Observation::with_foreground(const cv::Mat& fg) const {
+  require_mask(fg, "foreground", edges());
+  Observation obs = *this;  // cv::Mat and shared_ptr copies share the maps and the tables
+  obs.foreground = to_01(fg);
+  fill_prefix(obs);
+  obs.reference_area_px = 0.0;
+  obs.id = new_instance_id();
+  return obs;
+}
+
 cv::Mat Observation::edges() const { return edges_padded(inner(*this)); }
 
 cv::Mat Observation::orientation_rad() const {

@@ -759,9 +759,7 @@ class Tracker:
         rng = np.random.default_rng([self.seed, self._frames_seen])
         if band_px > 0:
             band = self._band(self.projector.silhouette(est), band_px)
-            obs = _core.Observation.from_maps(
-                obs.edges, obs.foreground & band, obs.orientation, obs.pad_px
-            )
+            obs = obs.with_foreground(obs.foreground & band)
         hidden_log = (
             _core.clutter_edge_log(evaluator, obs, 4096, self._frames_seen - 1)
             if c.hidden_samples == "constant"

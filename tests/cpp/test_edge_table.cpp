@@ -95,6 +95,23 @@ TEST(EdgeTable, ModelsThatAgreeOnTheEdgeTermShareTheObservationsTable) {
   EXPECT_EQ(edge_table(s.obs, LikelihoodModel(fresh)), got[0]);
 }
 
+TEST(EdgeTable, AnObservationWithAnotherForegroundKeepsTheTables) {
+  std::mt19937 rng(8);
+  const Scene s = scene(rng);
+  const LikelihoodModel model(config(16, true));
+  const auto table = edge_table(s.obs, model);
+  const cv::Mat fg = random_mask(30, 41, 0.3, rng);
+  const Observation band = s.obs.with_foreground(fg);
+  EXPECT_EQ(edge_table(band, model), table);  // shared, not rebuilt
+  EXPECT_NE(band.id, s.obs.id);
+  EXPECT_EQ(band.foreground_count, cv::countNonZero(fg));
+  EXPECT_EQ(cv::norm(band.edges(), s.obs.edges(), cv::NORM_INF), 0.0);
+  // The same foreground state as an observation built from the maps.
+  const Observation fresh = Observation::from_maps(s.edges, fg, s.theta, 16);
+  EXPECT_EQ(band.row_prefix, fresh.row_prefix);
+  EXPECT_THROW(s.obs.with_foreground(cv::Mat::zeros(30, 40, CV_8U)), std::invalid_argument);
+}
+
 TEST(EdgeTable, RefusesANarrowPadding) {
   std::mt19937 rng(7);
   const cv::Mat edges = random_mask(10, 12, 0.2, rng);

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import cv2
+import handtrack as ht
 import numpy as np
 import pytest
 from handtrack import _core
@@ -73,6 +74,39 @@ def test_foreground_tables():
     skin[:, :35] = bgr_of_ycrcb(150, 150, 105)
     obs = _core.Observation.from_frame(skin)
     assert obs.foreground[:, :30].all() and not obs.foreground[:, 40:].any()
+
+
+def test_with_foreground_keeps_the_edges_and_replaces_the_foreground():
+    """What the output polish does to cut the foreground to a band: the same edges and
+    orientation as the frame's own observation, the new foreground's tables, and the
+    same likelihoods as an observation built from the frame with that foreground."""
+    rng = np.random.default_rng(2)
+    bgr = textured(rng, 120, 160)
+    obs = _core.Observation.from_frame(bgr, foreground=np.ones((120, 160), np.uint8))
+    obs.reference_area_px = 500.0
+    fg = (rng.random((120, 160)) < 0.4).astype(np.uint8)
+    band = obs.with_foreground(fg)
+    np.testing.assert_array_equal(band.edges, obs.edges)
+    np.testing.assert_array_equal(band.orientation, obs.orientation)
+    np.testing.assert_array_equal(band.foreground, fg)
+    np.testing.assert_array_equal(band.row_prefix[:, 1:], np.cumsum(fg, axis=1))
+    assert band.foreground_count == fg.sum() and band.reference_area_px == 0.0
+    assert obs.foreground_count == 120 * 160  # the original is untouched
+    fresh = _core.Observation.from_frame(bgr, foreground=fg)
+    cam = ht.Camera(160, 120, 150.0, 150.0, 79.5, 59.5)
+    states = ht.rest_state((0, 0, 300)) + rng.normal(0, 0.05, (20, 26))
+    for table in (0, 16):
+        cfg = _core.LikelihoodConfig()
+        cfg.orientation_gating = True
+        cfg.edge_table_directions = table
+        ev = _core.HandEvaluator(ht.Projector(ht.HandModel(), cam), cfg)
+        np.testing.assert_array_equal(
+            ev.log_likelihood(band, states), ev.log_likelihood(fresh, states)
+        )
+    with pytest.raises(ValueError, match="foreground"):
+        obs.with_foreground(np.ones((120, 161), np.uint8))
+    with pytest.raises(ValueError, match="foreground"):
+        obs.with_foreground(np.ones((120, 160), np.float32))
 
 
 # ---- Skin model ----

@@ -147,6 +147,12 @@ struct Observation {
   static Observation from_maps(const cv::Mat& edges, const cv::Mat& foreground,
                                const cv::Mat& orientation_rad = cv::Mat(), int pad_px = 32);
 
+  // The same edges, orientation and edge tables (shared, not copied) with
+  // another foreground (nonzero = foreground, width x height): e.g. the
+  // frame's foreground cut to a band around an estimate. A new id;
+  // reference_area_px 0 (the new |F|).
+  Observation with_foreground(const cv::Mat& foreground) const;
+
   cv::Mat edges() const;            // CV_8U 0/1 view into edges_padded (no copy)
   cv::Mat orientation_rad() const;  // CV_32F atan2(gy, gx) at edges, 0 elsewhere (new)
   const int32_t* prefix_row(int y) const { return row_prefix.data() + size_t(y) * (width + 1); }
