@@ -4,8 +4,8 @@ how much faster is one?
 The other build is a separate install, e.g. of an older commit:
 
     git worktree add /tmp/old <commit>
-    (cd /tmp/old && pip install --no-build-isolation --no-deps --target /tmp/htold \\
-        -Cbuild-dir=/tmp/build_old .)
+    (cd /tmp/old && pip install --no-build-isolation --no-deps --upgrade --target /tmp/htold \\
+        -Cbuild-dir=/tmp/build_old .)    # --upgrade: else an earlier install's files stay
     python bench/compare_builds.py --other /tmp/htold [--rounds 200] [--states 500]
 
 Each build runs in its own process (one module name, two builds), on the scene of

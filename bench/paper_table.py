@@ -16,6 +16,11 @@ A tracked sequence is chaotic (once the hand is lost, the rest follows), so
 one seed per cell says little: --seeds renders every sequence once per seed
 (and tracks it with that seed), and the summary gives the mean over all runs
 and, per method, the spread (standard deviation) of the per-seed means.
+
+--tracker-seed-offset N tracks each rendering with tracker seed (its seed + N)
+instead: the same sequences, other random draws. Two runs that differ only in
+it show how far two tracks of the same code apart are luck, the yardstick for
+a change that should not change accuracy (BENCHMARKS.md, Tracker, session 29).
 """
 
 from __future__ import annotations
@@ -103,6 +108,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds", type=int, nargs="+", help="several seeds (overrides --seed)")
+    ap.add_argument(
+        "--tracker-seed-offset",
+        type=int,
+        default=0,
+        help="track each rendering with tracker seed (its seed + N): other draws, same frames",
+    )
     ap.add_argument("--config", type=Path, help="base TrackerConfig JSON for every method")
     ap.add_argument(
         "--clutter-set",
@@ -143,7 +154,7 @@ def main() -> None:
                     seq / "init.json",
                     out,
                     config=config,
-                    seed=seed,
+                    seed=seed + args.tracker_seed_offset,
                     progress=False,
                     feasible=feasible,
                 )
@@ -172,6 +183,7 @@ def main() -> None:
         "frames_per_sequence": args.frames,
         "sequences": args.sequences,
         "seeds": seeds,
+        "tracker_seed_offset": args.tracker_seed_offset,
         "finger_source": source.name,
     }
     for method, rs in rows.items():

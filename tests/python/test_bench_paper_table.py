@@ -214,3 +214,33 @@ def test_glove_fingers_come_from_the_configs_glove_data(tmp_path, shared_data):
     gt = json.loads((tmp_path / "t" / "sequences" / "paper_2" / "gt.json").read_text())
     assert gt["finger_source"] == "west_hogan"
     assert json.loads(run.stdout.strip().splitlines()[-1])["finger_source"] == "west_hogan"
+
+
+def test_tracker_seed_offset_draws_other_tracks_of_the_same_renderings(tmp_path):
+    cfg = tmp_path / "light.json"
+    cfg.write_text(json.dumps({"condensation_particles": 100, "threads": 1}))
+    out = tmp_path / "table"
+
+    def run(offset):
+        r = subprocess.run(
+            [sys.executable, str(REPO / "bench" / "paper_table.py"), "--frames", "3"]
+            + ["--sequences", "paper", "--methods", "condensation", "--seed", "0"]
+            + ["--out", str(out), "--config", str(cfg), "--fingers", "synthetic"]
+            + ["--tracker-seed-offset", str(offset)],
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert r.returncode == 0, r.stderr[-2000:]
+        figures = json.loads(r.stdout.strip().splitlines()[-1])
+        assert figures["tracker_seed_offset"] == offset
+        frames = json.loads((out / "paper_synthetic_condensation.json").read_text())["frames"]
+        gt = (out / "sequences" / "paper_3_synthetic" / "gt.json").read_text()
+        return np.array([f["state"] for f in frames]), gt
+
+    base, gt0 = run(0)
+    other, gt7 = run(7)
+    again, _ = run(7)
+    assert gt0 == gt7  # the same rendering, tracked again
+    np.testing.assert_array_equal(other, again)  # the offset is a seed like any other
+    assert not np.allclose(base[1:], other[1:])  # other draws, another track
