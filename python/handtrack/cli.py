@@ -15,16 +15,21 @@ class UserError(Exception):
     """A problem with the user's input: reported without a traceback."""
 
 
-def read_state(path) -> tuple[np.ndarray, float | None]:
-    """state.json: a list of 26 numbers, or {"state": [...26], "hand_length_mm": L}."""
+def read_state(path) -> tuple[np.ndarray, float | None, str | None]:
+    """state.json: a list of 26 numbers, or {"state": [...26], "hand_length_mm": L,
+    "handedness": "right" | "left"} (both optional). Returns the state, the length and
+    the handedness (None where the file does not say)."""
     from .io import read_json
+    from .mirror import check_handedness
 
     d = read_json(path, "state file")
-    length = None
+    length = handedness = None
     if isinstance(d, dict):
         if "state" not in d:
             raise ValueError(f"{path}: expected a list of 26 numbers or an object with 'state'")
         length = d.get("hand_length_mm")
+        if "handedness" in d:
+            handedness = check_handedness(d["handedness"], str(path))
         d = d["state"]
     try:
         x = np.asarray(d, dtype=float)
@@ -32,7 +37,7 @@ def read_state(path) -> tuple[np.ndarray, float | None]:
         raise ValueError(f"{path}: state must be 26 numbers") from None
     if x.shape != (26,):
         raise ValueError(f"{path}: state must be 26 numbers, got shape {x.shape}")
-    return x, length
+    return x, length, handedness
 
 
 def cmd_render(args) -> int:
@@ -43,9 +48,14 @@ def cmd_render(args) -> int:
     from .overlay import draw_model
 
     cam = Camera.from_json(args.camera)
-    x, length = read_state(args.state)
+    x, length, handedness = read_state(args.state)
+    if args.handedness and handedness and args.handedness != handedness:
+        raise UserError(
+            f"--handedness {args.handedness}: the state file {args.state} is a {handedness} hand's"
+        )
+    handedness = args.handedness or handedness or "right"
     model = HandModel(HandShape(length or args.hand_length))
-    proj = Projector(model, mirror.view_camera(cam, args.handedness))
+    proj = Projector(model, mirror.view_camera(cam, handedness))
     if args.image:
         img = cv2.imread(str(args.image), cv2.IMREAD_UNCHANGED)
         if img is None:
@@ -54,7 +64,7 @@ def cmd_render(args) -> int:
             img = cv2.convertScaleAbs(img, alpha=255.0 / max(float(img.max()), 1.0))
     else:
         img = np.full((cam.height, cam.width, 3), 40, np.uint8)
-    out = draw_model(img, proj, x, normal_len_px=args.normals, handedness=args.handedness)
+    out = draw_model(img, proj, x, normal_len_px=args.normals, handedness=handedness)
     if not cv2.imwrite(str(args.out), out):
         raise UserError(f"--out: cannot write {args.out}")
     print(f"wrote {args.out}")
@@ -73,7 +83,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("render", help="draw the model's edge samples and silhouette for a state")
     r.add_argument("--camera", required=True, type=Path, help="camera.json")
-    r.add_argument("--state", required=True, type=Path, help="JSON: 26 numbers or {'state': [...]}")
+    r.add_argument(
+        "--state",
+        required=True,
+        type=Path,
+        help="JSON: 26 numbers, or {'state': [...], 'hand_length_mm': L, 'handedness': 'left'}",
+    )
     r.add_argument("--image", type=Path, help="background image (default: grey)")
     r.add_argument("--out", required=True, type=Path, help="output PNG")
     r.add_argument("--hand-length", type=float, default=185.0, help="hand length in mm")
@@ -81,8 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--handedness",
         choices=["right", "left"],
-        default="right",
-        help="the state is a left hand's (result.json's handedness); default right",
+        help="the state is a left or right hand's (result.json's handedness); default: the "
+        "state file's 'handedness', else right",
     )
     r.set_defaults(func=cmd_render)
 

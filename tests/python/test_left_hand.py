@@ -213,7 +213,7 @@ def test_synth_left_is_the_right_sequence_mirrored(pair, tmp_path):
     np.testing.assert_array_equal(init["keypoints_3d_mm"], gl["frames"][0]["keypoints_3d_mm"])
 
 
-def test_render_cli_draws_a_left_state_as_the_right_one_flipped(tmp_path, model):
+def test_render_cli_draws_a_left_state_as_the_right_one_flipped(tmp_path, model, capsys):
     from handtrack.cli import main
 
     cam = {"width": 160, "height": 120, "fx": 150.0, "fy": 150.0, "cx": 70.25, "cy": 59.5}
@@ -238,3 +238,17 @@ def test_render_cli_draws_a_left_state_as_the_right_one_flipped(tmp_path, model)
     right, left = (cv2.imread(str(tmp_path / f"{n}_out.png")) for n in ("right", "left"))
     assert np.any(right != image)  # the model was drawn
     np.testing.assert_array_equal(left, cv2.flip(right, 1))
+    # The state file may say which hand it is: then no flag is needed, and a flag
+    # that contradicts it is refused rather than drawing the other hand.
+    said = tmp_path / "said_left.json"
+    said.write_text(json.dumps({"state": mirror.mirror_state(x).tolist(), "handedness": "left"}))
+    argv = ["render", "--camera", str(tmp_path / "left_cam.json"), "--hand-length", "180"]
+    argv += ["--state", str(said), "--image", str(tmp_path / "left.png")]
+    assert main([*argv, "--out", str(tmp_path / "said_out.png")]) == 0
+    np.testing.assert_array_equal(cv2.imread(str(tmp_path / "said_out.png")), left)
+    assert main([*argv, "--out", str(tmp_path / "no.png"), "--handedness", "right"]) == 2
+    assert "is a left hand's" in capsys.readouterr().err
+    assert not (tmp_path / "no.png").exists()
+    said.write_text(json.dumps({"state": x.tolist(), "handedness": "both"}))
+    assert main([*argv, "--out", str(tmp_path / "no.png")]) == 2
+    assert "handedness must be 'right' or 'left'" in capsys.readouterr().err
