@@ -34,7 +34,7 @@ bool EdgeTableKey::operator==(const EdgeTableKey& o) const {
 
 EdgeTable::EdgeTable(const Observation& obs, const LikelihoodModel& model)
     : key_(EdgeTableKey::of(model.config())),
-      observation_id_(obs.id),
+      edges_id_(obs.edges_id),
       directions_(model.config().edge_table_directions),
       cols_(obs.edges_padded.cols),
       rows_(obs.edges_padded.rows),

@@ -44,7 +44,7 @@ LikelihoodParts HandEvaluator::evaluate(const Observation& obs, const double* st
   const EdgeTable* table = nullptr;
   if (likelihood_.config().edge_table_directions > 0) {
     const std::shared_ptr<const EdgeTable>& t = ws.edge_table;
-    if (!t || obs.id == 0 || t->observation_id() != obs.id ||
+    if (!t || obs.id == 0 || t->edges_id() != obs.edges_id ||
         !(t->key() == EdgeTableKey::of(likelihood_.config())))
       ws.edge_table = edge_table(obs, likelihood_);
     table = ws.edge_table.get();

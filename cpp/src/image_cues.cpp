@@ -171,7 +171,7 @@ Observation start(int width, int height, int pad_px, const cv::Mat& foreground) 
   obs.grad_unit_padded = make_padded(foreground, pad_px, CV_32FC2);
   obs.foreground = to_01(foreground);
   fill_prefix(obs);
-  obs.id = new_instance_id();
+  obs.id = obs.edges_id = new_instance_id();
   return obs;
 }
 
@@ -421,7 +421,7 @@ Observation Observation::with_foreground(const cv::Mat& fg) const {
   obs.foreground = to_01(fg);
   fill_prefix(obs);
   obs.reference_area_px = 0.0;
-  obs.id = new_instance_id();
+  obs.id = new_instance_id();  // edges_id stays: the same edges
   return obs;
 }
 

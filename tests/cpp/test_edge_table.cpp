@@ -103,7 +103,8 @@ TEST(EdgeTable, AnObservationWithAnotherForegroundKeepsTheTables) {
   const cv::Mat fg = random_mask(30, 41, 0.3, rng);
   const Observation band = s.obs.with_foreground(fg);
   EXPECT_EQ(edge_table(band, model), table);  // shared, not rebuilt
-  EXPECT_NE(band.id, s.obs.id);
+  EXPECT_NE(band.id, s.obs.id);               // the foreground's caches (EdgeSumMemo) start afresh
+  EXPECT_EQ(band.edges_id, s.obs.edges_id);   // the edges' (EdgeTable) carry over
   EXPECT_EQ(band.foreground_count, cv::countNonZero(fg));
   EXPECT_EQ(cv::norm(band.edges(), s.obs.edges(), cv::NORM_INF), 0.0);
   // The same foreground state as an observation built from the maps.

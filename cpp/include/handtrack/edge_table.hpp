@@ -39,7 +39,7 @@ class EdgeTable {
   EdgeTable(const Observation& obs, const LikelihoodModel& model);
 
   const EdgeTableKey& key() const { return key_; }
-  uint64_t observation_id() const { return observation_id_; }
+  uint64_t edges_id() const { return edges_id_; }  // Observation::edges_id it was built from
   int directions() const { return directions_; }
 
   // Σ_m C exp(-s_m² / 2σ_e²) of the normal search from pixel (x, y) (image
@@ -54,7 +54,7 @@ class EdgeTable {
 
  private:
   EdgeTableKey key_;
-  uint64_t observation_id_ = 0;
+  uint64_t edges_id_ = 0;
   int directions_ = 0, cols_ = 0, rows_ = 0, pad_ = 0;
   double angle_scale_ = 0;     // D / π: directions per radian
   std::vector<float> planes_;  // directions_ x rows_ x cols_

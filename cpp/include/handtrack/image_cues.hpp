@@ -131,7 +131,12 @@ struct Observation {
   // share it); 0 for one assembled by hand. Keys per-observation caches
   // (EdgeSumMemo): the maps must not change once built.
   uint64_t id = 0;
-  // Tables derived from the maps on first use, shared by copies (edge_table()).
+  // The id of the edge maps: the observation's own id, kept by
+  // with_foreground (same edges, another foreground). Keys what depends on
+  // the edges alone (EdgeTable).
+  uint64_t edges_id = 0;
+  // Tables derived from the edge maps on first use, shared by copies and by
+  // with_foreground (edge_table()).
   std::shared_ptr<EdgeTableCache> edge_tables = std::make_shared<EdgeTableCache>();
 
   // Edge map from the frame (blur, Sobel, Canny); the foreground is given
