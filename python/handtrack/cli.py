@@ -74,10 +74,19 @@ def cmd_render(args) -> int:
 def cmd_demo(args) -> int:
     from .demo import run_demo
 
-    return run_demo(Path(args.out), seed=args.seed, frames=args.frames)
+    return run_demo(
+        Path(args.out),
+        seed=args.seed,
+        frames=args.frames,
+        sequence=args.sequence,
+        handedness=args.handedness,
+        config=args.config,
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .synth import SEQUENCES
+
     p = argparse.ArgumentParser(prog="handtrack", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -105,6 +114,18 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", type=Path, default=Path("out/demo"), help="output folder")
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--frames", type=int, default=60, help="length of the demo sequence")
+    d.add_argument(
+        "--sequence",
+        default="paper",
+        choices=list(SEQUENCES),
+        help="which synthetic motion (default paper: fingers bend while the hand moves)",
+    )
+    d.add_argument("--handedness", choices=["right", "left"], default="right")
+    d.add_argument(
+        "--config",
+        help="tracker configuration: paper_one_pass, fast, realtime or a JSON file "
+        "(default: the paper's tracker)",
+    )
     d.set_defaults(func=cmd_demo)
 
     cli_track.add_parser(sub)

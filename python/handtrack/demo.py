@@ -18,19 +18,31 @@ from .pipeline import track
 from .synth import make_sequence
 
 
-def run_demo(out: Path, seed: int = 0, frames: int = 60, sequence: str = "paper") -> int:
+def run_demo(
+    out: Path,
+    seed: int = 0,
+    frames: int = 60,
+    sequence: str = "paper",
+    handedness: str = "right",
+    config: str | None = None,
+) -> int:
+    """Render ``sequence`` (a hand of ``handedness``) and track it with ``config`` (a
+    shipped configuration's name or a JSON path; default the paper's tracker)."""
     out = Path(out)
+    tracker_config = TrackerConfig.load(config) if config else TrackerConfig()
     out.mkdir(parents=True, exist_ok=True)
     seq = out / "sequence"
-    print(f"demo: rendering {frames} frames of the '{sequence}' sequence into {seq}")
-    make_sequence(sequence, seq, n_frames=frames, seed=seed)
+    print(
+        f"demo: rendering {frames} frames of the '{sequence}' sequence ({handedness} hand) into {seq}"
+    )
+    make_sequence(sequence, seq, n_frames=frames, seed=seed, handedness=handedness)
     result = out / "result.json"
     summary = track(
         seq / "frames",
         seq / "camera.json",
         seq / "init.json",
         result,
-        config=TrackerConfig(),
+        config=tracker_config,
         seed=seed,
         overlay_path=out / "overlay.mp4",
         csv_path=out / "angles.csv",

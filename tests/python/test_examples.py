@@ -127,3 +127,32 @@ def test_demo_command_writes_every_output(tmp_path):
     assert cv2.imread(str(out / "angles.png")) is not None
     assert len((out / "angles.csv").read_text().splitlines()) == 6  # header + 5 frames
     assert bvh.Bvh((out / "motion.bvh").read_text()).nframes == 5
+
+
+def test_demo_tracks_a_left_hand_with_a_shipped_configuration(tmp_path):
+    """`handtrack demo --handedness left --config fast --sequence fist`: the rendering is
+    a left hand's, the track says so and stays on it."""
+    import json
+
+    out = tmp_path / "demo"
+    r = subprocess.run(
+        [sys.executable, "-m", "handtrack", "demo", "--out", str(out), "--frames", "4"]
+        + ["--handedness", "left", "--config", "fast", "--sequence", "fist"],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "'fist' sequence (left hand)" in r.stdout
+    assert json.loads((out / "sequence" / "init.json").read_text())["handedness"] == "left"
+    result = json.loads((out / "result.json").read_text())
+    assert result["handedness"] == "left" and len(result["frames"]) == 4
+    assert json.loads((out / "accuracy.json").read_text())["mean_px"] < 10
+    bad = subprocess.run(
+        [sys.executable, "-m", "handtrack", "demo", "--out", str(tmp_path / "x")]
+        + ["--config", str(tmp_path / "missing.json")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
