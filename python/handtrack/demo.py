@@ -33,7 +33,8 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     seq = out / "sequence"
     print(
-        f"demo: rendering {frames} frames of the '{sequence}' sequence ({handedness} hand) into {seq}"
+        f"demo: rendering {frames} frames of the '{sequence}' sequence ({handedness} hand) "
+        f"into {seq}"
     )
     make_sequence(sequence, seq, n_frames=frames, seed=seed, handedness=handedness)
     result = out / "result.json"
