@@ -85,6 +85,7 @@ def cmd_demo(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .mirror import HANDEDNESS
     from .synth import SEQUENCES
 
     p = argparse.ArgumentParser(prog="handtrack", description=__doc__)
@@ -104,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--normals", type=float, default=0.0, help="draw normals of this length (px)")
     r.add_argument(
         "--handedness",
-        choices=["right", "left"],
+        choices=HANDEDNESS,
         help="the state is a left or right hand's (result.json's handedness); default: the "
         "state file's 'handedness', else right",
     )
@@ -120,12 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(SEQUENCES),
         help="which synthetic motion (default paper: fingers bend while the hand moves)",
     )
-    d.add_argument("--handedness", choices=["right", "left"], default="right")
-    d.add_argument(
-        "--config",
-        help="tracker configuration: paper_one_pass, fast, realtime or a JSON file "
-        "(default: the paper's tracker)",
-    )
+    d.add_argument("--handedness", choices=HANDEDNESS, default="right")
+    d.add_argument("--config", help=cli_track.CONFIG_HELP)
     d.set_defaults(func=cmd_demo)
 
     cli_track.add_parser(sub)

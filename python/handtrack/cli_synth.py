@@ -29,6 +29,7 @@ def _positive_int(text: str) -> int:
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     """Register the ``synth`` subcommand on an argparse subparsers object."""
+    from .mirror import HANDEDNESS
     from .synth import SEQUENCES
 
     p = subparsers.add_parser(
@@ -59,7 +60,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--data-dir", type=Path, help="folder holding the glove recordings")
     p.add_argument(
         "--handedness",
-        choices=["right", "left"],
+        choices=HANDEDNESS,
         default="right",
         help="a left hand is the mirror image of the right hand's sequence (default right)",
     )

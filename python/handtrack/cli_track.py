@@ -5,6 +5,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+# The --config option of every command that tracks (track, demo).
+CONFIG_HELP = (
+    "tracker configuration: a JSON file, or the name of a shipped one "
+    "(fast, paper_one_pass, realtime; default: the paper's own schedule)"
+)
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -22,11 +28,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--csv", type=Path, help="joint angles per frame (.csv)")
     p.add_argument("--bvh", type=Path, help="motion as BVH")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--config",
-        help="tracker configuration: a JSON file, or the name of a shipped one "
-        "(fast, paper_one_pass, realtime; default: the paper's own schedule)",
-    )
+    p.add_argument("--config", help=CONFIG_HELP)
     p.add_argument("--max-frames", type=int, help="stop after this many frames")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
