@@ -159,14 +159,15 @@ inline void put(HullInput& h, int i, const Eigen::Vector3d& p, int8_t cap, const
 // points in increasing angle. Returns false where this cannot decide (a cap
 // near edge-on, the axis nearly along the viewing ray with both rims whole,
 // A not negligible) and the caller takes the general hull.
-bool frustum_outline(const Solid& s, const Eigen::Vector3d& u, const Eigen::Vector3d& e1,
-                     const Eigen::Vector3d& e2, int m, const double* cos_m, const double* sin_m,
+bool frustum_outline(const Solid& s, const Eigen::Vector3d& u, double length,
+                     const Eigen::Vector3d& e1, const Eigen::Vector3d& e2, int m,
+                     const double* cos_m, const double* sin_m,
                      const std::array<double, 2>& cos_view, const Camera& cam, HullInput& h,
                      Outline& out) {
   // A cap seen nearly edge-on projects to a sliver whose arc points are
   // collinear to rounding: the general hull sorts that out.
   if (!(std::abs(cos_view[0]) >= 1e-3) || !(std::abs(cos_view[1]) >= 1e-3)) return false;
-  const double k = (s.rb - s.ra) / (s.b - s.a).norm();
+  const double k = (s.rb - s.ra) / length;
   const double A = e1.dot(s.a), B = e2.dot(s.a), C = s.ra - k * u.dot(s.a);
   const double R = std::sqrt(A * A + B * B);
   if (!(R > 1e-9 * s.a.norm()) || !(std::abs(A) <= 1e-9 * R)) return false;
@@ -644,7 +645,10 @@ void Projector::compute_outlines(ProjectedHand& out) const {
         insertion_sort(h, order.data(), n);
       }
     } else {
-      const Eigen::Vector3d u = (s.b - s.a).normalized();
+      // u = axis / |axis|, as Eigen's normalized() computes it, keeping the length.
+      const Eigen::Vector3d axis = s.b - s.a;
+      const double length = axis.norm();
+      const Eigen::Vector3d u = length > 0 ? Eigen::Vector3d(axis / length) : axis;
       const Eigen::Vector3d mid = 0.5 * (s.a + s.b);
       // e1 perpendicular to the axis and to the viewing ray of the midpoint
       // (frustum_outline relies on it); e2 completes the cap circles' basis.
@@ -661,7 +665,7 @@ void Projector::compute_outlines(ProjectedHand& out) const {
         const double* sin_m = sin_.data() + circle_offset_[m];
         const std::array<double, 2> cos_view = {u.dot(s.a) / s.a.norm(), u.dot(s.b) / s.b.norm()};
         if (!config_.general_hull &&
-            frustum_outline(s, u, e1, e2, m, cos_m, sin_m, cos_view, camera_, h, o)) {
+            frustum_outline(s, u, length, e1, e2, m, cos_m, sin_m, cos_view, camera_, h, o)) {
           o.z_min_mm = z_min;
           continue;
         }
