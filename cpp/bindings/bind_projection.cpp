@@ -113,6 +113,30 @@ void bind_projection(py::module_& m) {
           "states (N, 26) -> dict: points_px (N, K, 2), normals (N, K, 2), depth_mm (N, K), "
           "visible (N, K) bool, solid (K,) solid index of each sample")
       .def(
+          "stage_times",
+          [](const Projector& p, const py::object& states, int rounds) {
+            auto arr = as_rows(states, kStateDim, "states");
+            const py::ssize_t n = arr.shape(0);
+            if (n < 1) throw py::value_error("states: expected at least one state");
+            for (py::ssize_t i = 0; i < n; ++i)
+              HandModel::check_state(arr.data() + i * kStateDim, "states");
+            ProjectionStageTimes t;
+            {
+              py::gil_scoped_release release;
+              t = time_projection_stages(p, arr.data(), int(n), rounds);
+            }
+            py::dict d;
+            d["forward_us"] = t.forward_us;
+            d["outlines_us"] = t.outlines_us;
+            d["edge_samples_us"] = t.edge_samples_us;
+            d["silhouette_us"] = t.silhouette_us;
+            return d;
+          },
+          py::arg("states"), py::arg("rounds") = 20,
+          "states (N, 26) -> dict of microseconds per state for each step of a projection "
+          "(forward kinematics, outlines, edge samples with occlusion, silhouette): the best of "
+          "`rounds` passes, one thread")
+      .def(
           "outlines",
           [](const Projector& p, const py::object& state) {
             auto arr = as_rows(state, kStateDim, "state");

@@ -119,3 +119,14 @@ def test_compare_builds_refuses_a_folder_without_handtrack(tmp_path):
         check=False,
     )
     assert done.returncode != 0 and "no handtrack package" in done.stderr, done.stderr
+
+
+def test_projection_stages_times_every_step_of_every_configuration():
+    f = run("projection_stages.py", "--states", "20", "--rounds", "2")
+    shipped = sorted(p.stem for p in (REPO / "configs").glob("*.json"))
+    assert shipped
+    for name in ["defaults", *shipped]:
+        for states in ("mixed", "held"):
+            for step in ("forward", "outlines", "edge_samples", "silhouette", "eval"):
+                value = f[f"{name}_{states}_{step}_us"]
+                assert 0 < value < 1e5, (name, states, step, f)

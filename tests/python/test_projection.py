@@ -84,6 +84,24 @@ def test_batched_edge_samples_equal_per_state(projector, poses):
             np.testing.assert_array_equal(batched[key][i], one[key][0])
 
 
+def test_stage_times_reports_every_step_and_refuses_bad_input(projector, poses):
+    # A diagnostic (bench/projection_stages.py): the contract, not the speed.
+    t = projector.stage_times(poses[:4], rounds=2)
+    assert set(t) == {"forward_us", "outlines_us", "edge_samples_us", "silhouette_us"}
+    assert all(np.isfinite(v) and v > 0 for v in t.values())
+    assert set(projector.stage_times(poses[0], rounds=1)) == set(t)  # one (26,) state
+    bad = poses[:2].copy()
+    bad[1, 7] = np.nan
+    with pytest.raises(ValueError, match="states"):
+        projector.stage_times(bad)
+    with pytest.raises(ValueError, match="rounds"):
+        projector.stage_times(poses[:2], rounds=0)
+    with pytest.raises(ValueError, match="states"):
+        projector.stage_times(np.zeros((2, 25)))
+    with pytest.raises(ValueError, match="states"):
+        projector.stage_times(np.zeros((0, 26)))
+
+
 def _hausdorff_px(p, q):
     """Symmetric Hausdorff distance between the boundaries of two convex polygons (px),
     by OpenCV's pointPolygonTest from each one's vertices to the other's boundary."""

@@ -169,4 +169,15 @@ class Projector {
   int cap_points(const Solid& s) const;
 };
 
+// Wall time of each step of Projector::project, in microseconds per state:
+// the best of `rounds` passes over the n states (row-major, n x 26), on the
+// calling thread, one workspace for all (so reuse_solids acts as in a
+// search). Callgrind counts instructions, not time, and this VM has no
+// hardware counters: this says where the time goes (bench/projection_stages.py).
+struct ProjectionStageTimes {
+  double forward_us = 0, outlines_us = 0, edge_samples_us = 0, silhouette_us = 0;
+};
+ProjectionStageTimes time_projection_stages(const Projector& projector, const double* states, int n,
+                                            int rounds);
+
 }  // namespace handtrack
