@@ -148,15 +148,25 @@ def ask(p: subprocess.Popen, line: str) -> str:
     return p.stdout.readline()
 
 
-def compare_tracks(builds: dict, a: argparse.Namespace) -> None:
+def compare_tracks(builds: dict, a: argparse.Namespace, tmp: str) -> None:
     """Both builds track the same rendered sequence, one frame each in shuffled
     turn: identical estimates, and the frame-time ratio."""
     from handtrack.config import config_path
+    from handtrack.glove import default_data_dir
     from paper_table import rendered_sequence  # this script's folder is on sys.path
 
     seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
     # A file path, so that an older build's worker (no shipped names) can read it.
-    args = (str(seq), str(config_path(a.tracker).resolve()), str(a.seed))
+    # Without "glove_data" each build would look for the recordings next to its own
+    # checkout, and an install elsewhere (--target) finds none and builds another
+    # Psi: give both this checkout's.
+    spec = json.loads(config_path(a.tracker).read_text())
+    if spec.get("glove_data") is None and default_data_dir() is not None:
+        spec["glove_data"] = str(default_data_dir())
+    config_file = Path(tmp) / "tracker.json"
+    config_file.write_text(json.dumps(spec))
+    print(f"glove data: {spec.get('glove_data') or 'none (synthetic Psi)'}")
+    args = (str(seq), str(config_file), str(a.seed))
     workers = {n: start_timer(p, *args, worker=TRACK_WORKER) for n, p in builds.items()}
     rng = np.random.default_rng(0)
     seconds = {n: [] for n in builds}
@@ -209,7 +219,8 @@ def main() -> None:
         sys.exit(f"--other: no handtrack package in {a.other}")
     builds = {"this": None, "other": str(a.other)}
     if a.tracker:
-        compare_tracks(builds, a)
+        with tempfile.TemporaryDirectory() as tmp:
+            compare_tracks(builds, a, tmp)
         return
 
     with tempfile.TemporaryDirectory() as tmp:
