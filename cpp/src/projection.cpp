@@ -271,17 +271,18 @@ inline int ceil_int(double v) {
 // division: this runs once per outline edge.
 inline int round_up(int v, int step) { return step == 1 ? v : (v + step - 1) / step * step; }
 
-// Solid::entry_depth with everything that depends on the solid alone
-// hoisted out: the occlusion test casts ~100 rays per evaluation at a few
-// solids, and per ray only the terms in `dir` remain. Same equations as
-// solid.cpp (frustum: lateral quadric plus the two caps; slab: the six face
-// half-spaces).
+// Whether a ray enters a solid before a depth (Solid::entry_depth < limit),
+// with everything that depends on the solid alone hoisted out: the occlusion
+// test casts ~100 rays per evaluation at a few solids, and per ray only the
+// terms in `dir` remain. The slab: solid.cpp's six face half-spaces. The
+// frustum: solid.cpp's lateral quadric, but tested over the interval of t
+// between the cap planes instead of solved for its roots.
 struct RayTarget {
   static constexpr double kInf = std::numeric_limits<double>::infinity();
   bool slab = false, empty = false;
   // Frustum: axis u, length L, radius(h) = ra + k h; w0, au, r0, C as in solid.cpp.
-  Eigen::Vector3d u, w0, cap_a, cap_b;
-  double length = 0, k = 0, au = 0, r0 = 0, C = 0, ra2 = 0, rb2 = 0;
+  Eigen::Vector3d u, w0;
+  double length = 0, k = 0, au = 0, r0 = 0, C = 0;
   // Slab: outward face normals n and n.p0.
   std::array<Eigen::Vector3d, 6> n;
   std::array<double, 6> np;
@@ -316,16 +317,11 @@ struct RayTarget {
     w0 = -s.a + s.a.dot(u) * u;
     r0 = s.ra + k * au;
     C = w0.squaredNorm() - r0 * r0;
-    cap_a = s.a;
-    cap_b = s.a + length * u;
-    ra2 = s.ra * s.ra;
-    rb2 = s.rb * s.rb;
   }
 
   // Whether the ray along `dir` enters the solid before depth `limit`: the
-  // entry depth of solid.cpp < limit, i.e. some intersection before it, so
-  // the test stops at the first one (a sample hidden by a finger's side
-  // skips the caps' divisions) and the slab at the first face that decides.
+  // entry depth of solid.cpp < limit. The slab stops at the first face that
+  // decides.
   bool hides(const Eigen::Vector3d& dir, double limit) const {
     if (slab) {
       double t_in = 0, t_out = kInf;
@@ -345,30 +341,30 @@ struct RayTarget {
       return t_in > 0;
     }
     if (empty) return false;
+    // The ray is inside the frustum at some t in (0, limit): the slab between
+    // the cap planes, 0 <= h(t) <= L, bounds t to an interval, and over it the
+    // lateral quadric f(t) = A t^2 + B t + C (<= 0 inside the cone; within the
+    // slab the radius is positive, so it is the frustum's nappe) must reach 0.
+    // The caps are the interval's ends. No roots: a sqrt, and the caps' tests,
+    // fewer than solid.cpp's entry depth, which the tests hold this to.
     const double du = dir.dot(u);
+    double lo = 0, hi = limit;
+    if (std::abs(du) > 1e-12) {
+      const double ta = -au / du, tb = (length - au) / du;  // the ray at the cap planes
+      lo = std::max(lo, std::min(ta, tb));
+      hi = std::min(hi, std::max(ta, tb));
+    } else if (!(au >= 0 && au <= length)) {
+      return false;  // parallel to the caps and outside the slab
+    }
+    if (!(lo < hi)) return false;
     const Eigen::Vector3d wd = dir - du * u;
     const double r1 = k * du;
     const double A = wd.squaredNorm() - r1 * r1;
     const double B = 2 * (wd.dot(w0) - r0 * r1);
-    auto lateral = [&](double t) {
-      const double h = du * t + au;
-      return t > 0 && h >= 0 && h <= length && r0 + r1 * t >= 0 && t < limit;
-    };
-    if (std::abs(A) > 1e-12) {
-      const double disc = B * B - 4 * A * C;
-      if (disc >= 0) {
-        const double sq = std::sqrt(disc);
-        if (lateral((-B - sq) / (2 * A)) || lateral((-B + sq) / (2 * A))) return true;
-      }
-    } else if (std::abs(B) > 1e-12) {
-      if (lateral(-C / B)) return true;
-    }
-    if (std::abs(du) > 1e-12) {
-      const double ta = -au / du, tb = (length - au) / du;
-      if (ta > 0 && ta < limit && (ta * dir - cap_a).squaredNorm() <= ra2) return true;
-      if (tb > 0 && tb < limit && (tb * dir - cap_b).squaredNorm() <= rb2) return true;
-    }
-    return false;
+    const bool at_ends = ((A * lo + B) * lo + C <= 0) | ((A * hi + B) * hi + C <= 0);
+    // A convex f's minimum C - B^2 / 4A at t = -B / 2A, when that lies within [lo, hi].
+    const bool between = (A > 0) & (2 * A * lo <= -B) & (-B <= 2 * A * hi) & (B * B >= 4 * A * C);
+    return at_ends | between;
   }
 };
 
