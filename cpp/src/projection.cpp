@@ -458,16 +458,20 @@ const std::array<uint32_t, kNumSolids>& joint_neighbours() {
 }
 
 // Strictly inside a counter-clockwise convex polygon.
-// The definition: p is left of every edge (cross > 0).
+// The definition: p is left of every edge (cross > 0). Every edge is tested,
+// without a branch per edge: a sample at a joint lies near the outline across
+// it, and where it leaves the loop was a coin toss for the branch predictor.
 bool inside_every_edge(const Outline& o, const Eigen::Vector2d& p) {
-  for (int i = 0, j = o.size - 1; i < o.size; j = i++)
-    if (cross(o.px[j], o.px[i], p) <= 0) return false;
-  return true;
+  bool outside = false;
+  for (int i = 0, j = o.size - 1; i < o.size; j = i++) outside |= cross(o.px[j], o.px[i], p) <= 0;
+  return !outside;
 }
 
-// The same answer in O(log n) crosses: the two edges at vertex 0, a binary
-// search for the wedge (v0, v_lo, v_lo+1) of the fan from vertex 0 that holds
-// p, then that wedge's outer edge. Every edge cross it takes is the
+// The same answer; above kScanVertices vertices in O(log n) crosses (the
+// tangent-point outlines of the default caps have 8-14, and there the scan of
+// every edge is faster): the two edges at vertex 0, a binary search for the
+// wedge (v0, v_lo, v_lo+1) of the fan from vertex 0 that holds p, then that
+// wedge's outer edge. Every edge cross it takes is the
 // definition's own expression; where p lies within kMargin of a fan diagonal
 // or of the outer edge (then rounding could put it on either side of an edge
 // this test skips, at v_lo or v_lo+1), the definition decides.
@@ -476,7 +480,8 @@ bool inside(const Outline& o, double x, double y) {
   const Eigen::Vector2d p(x, y);
   const int n = o.size;
   constexpr double kMargin = 1e-6;  // px²; crosses of in-image points carry ~1e-11 of rounding
-  if (n < 4) return inside_every_edge(o, p);
+  constexpr int kScanVertices = 16;
+  if (n <= kScanVertices) return inside_every_edge(o, p);
   if (cross(o.px[0], o.px[1], p) <= 0 || cross(o.px[n - 1], o.px[0], p) <= 0) return false;
   int lo = 1, hi = n - 1;  // p is left of v0 -> v_lo and not left of v0 -> v_hi
   double d_lo = kMargin, d_hi = -kMargin;
