@@ -267,9 +267,13 @@ inline int ceil_int(double v) {
   return i + (v > double(i));
 }
 
-// The least multiple of step (>= 1) that is >= v (v >= 0). Step 1 skips the
-// division: this runs once per outline edge.
-inline int round_up(int v, int step) { return step == 1 ? v : (v + step - 1) / step * step; }
+// The least multiple of step (>= 1) that is >= v (v >= 0). A power of two
+// (every shipped configuration's step) skips the integer division: this runs
+// once per outline edge, and the divisions were ~8 % of the silhouette's time.
+inline int round_up(int v, int step) {
+  if ((step & (step - 1)) == 0) return (v + step - 1) & -step;
+  return (v + step - 1) / step * step;
+}
 
 // Whether a ray enters a solid before a depth (Solid::entry_depth < limit),
 // with everything that depends on the solid alone hoisted out: the occlusion

@@ -50,7 +50,7 @@ TEST(SilhouetteRows, EveryNthRowOfTheFullSilhouetteReusedOrNot) {
   full_cfg.reuse_solids = false;
   const Projector full(model, camera(), full_cfg);
   std::mt19937 rng(23);
-  for (int step : {2, 3, 8}) {
+  for (int step : {2, 3, 4, 8}) {  // powers of two round up without a division
     ProjectionConfig cfg;
     cfg.silhouette_row_step = step;
     const Projector sparse(model, camera(), cfg);
