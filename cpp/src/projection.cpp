@@ -216,8 +216,8 @@ bool frustum_outline(const Solid& s, const Eigen::Vector3d& u, double length,
       const auto& t1 = reverse ? first : last;
       rim(cap, t0[0], t0[1]);
       // The scan starts at the polygon angle at or after 3 pi/2 (front arcs)
-      // or pi/2 (back arcs), the centre of the other arc.
-      const int start = front ? (3 * m + 3) / 4 % m : (m + 3) / 4 % m;
+      // or pi/2 (back arcs), the centre of the other arc; both < m for m >= 4.
+      const int start = front ? (3 * m + 3) / 4 : (m + 3) / 4;
       const int from = n;
       for (int j = 0; j < m; ++j) {
         const int i = start + j < m ? start + j : start + j - m;
