@@ -349,8 +349,9 @@ struct RayTarget {
     // the cap planes, 0 <= h(t) <= L, bounds t to an interval, and over it the
     // lateral quadric f(t) = A t^2 + B t + C (<= 0 inside the cone; within the
     // slab the radius is positive, so it is the frustum's nappe) must reach 0.
-    // The caps are the interval's ends. No roots: a sqrt, and the caps' tests,
-    // fewer than solid.cpp's entry depth, which the tests hold this to.
+    // The caps are the interval's ends. No roots: a square root and the two
+    // cap tests fewer than solid.cpp's entry depth, which
+    // tests/cpp/test_occlusion.cpp holds this test to.
     const double du = dir.dot(u);
     double lo = 0, hi = limit;
     if (std::abs(du) > 1e-12) {
