@@ -36,7 +36,7 @@ def add_parser(subparsers) -> None:
 
 def run(args) -> int:
     from .config import TrackerConfig
-    from .pipeline import track
+    from .pipeline import feasible_data_dir, track
 
     config = TrackerConfig.load(args.config) if args.config else TrackerConfig()
     if args.method:
@@ -47,6 +47,15 @@ def run(args) -> int:
             raise ValueError(f"--{name}: folder {path.parent} does not exist")
     if not args.out.parent.is_dir():
         raise ValueError(f"--out: folder {args.out.parent} does not exist")
+    # Notes go with the progress bar (--no-progress: errors only); result.json records
+    # which feasible space was searched either way.
+    if config.method == "mcnm" and feasible_data_dir(config) is None and not args.no_progress:
+        print(
+            'handtrack track: no glove recordings found (config "glove_data", or '
+            "../shared/data beside a checkout): the feasible space is the built-in "
+            "synthetic set",
+            file=sys.stderr,
+        )
     if args.config is None and config.method == "mcnm" and not args.no_progress:
         print(
             "handtrack track: the paper's own schedule (no --config); --config paper_one_pass "

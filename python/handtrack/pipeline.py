@@ -69,15 +69,23 @@ def initial_fit(init: dict, camera: Camera, hand_length_mm: float = 185.0) -> Fi
     return fit_to_keypoints_2d(init["keypoints_2d_px"], camera, hand_length_mm=length)
 
 
-def load_feasible_space(config: TrackerConfig, seed: int = 0):
-    """Psi from ``config.glove_data``, else the recordings found next to a development
-    checkout, else the built-in synthetic set (the package works without data)."""
-    data_dir = config.glove_data
-    if data_dir is not None and not Path(data_dir).is_dir():
+def feasible_data_dir(config: TrackerConfig) -> Path | None:
+    """The glove recordings Psi is built from: ``config.glove_data``, else those found
+    next to a development checkout; None: none, so the built-in synthetic set."""
+    if config.glove_data is None:
+        return default_data_dir()
+    data_dir = Path(config.glove_data)
+    if not data_dir.is_dir():
         raise ValueError(f"config: glove_data {data_dir} is not a folder")
-    if data_dir is None:
-        data_dir = default_data_dir()
-    space, _ = build_feasible_space(data_dir, seed=seed, dip_coupling=config.feasible_dip_coupling)
+    return data_dir
+
+
+def load_feasible_space(config: TrackerConfig, seed: int = 0):
+    """Psi from ``feasible_data_dir(config)``, else the built-in synthetic set (the
+    package works without data)."""
+    space, _ = build_feasible_space(
+        feasible_data_dir(config), seed=seed, dip_coupling=config.feasible_dip_coupling
+    )
     return space
 
 
@@ -119,8 +127,17 @@ def track(
             f"{init_path}: the initial hand projects outside the {camera.width}x"
             f"{camera.height} image; check init.json against camera.json"
         )
-    if feasible is None and config.method == "mcnm":
-        feasible = load_feasible_space(config, seed=seed)
+    # Which Psi the track searched: the recordings' folder, the synthetic set, or the
+    # caller's own (written to result.json: an install away from the data falls back
+    # to the synthetic set, and tracks differently).
+    feasible_source = None
+    if config.method == "mcnm":
+        if feasible is None:
+            data_dir = feasible_data_dir(config)
+            feasible = load_feasible_space(config, seed=seed)
+            feasible_source = str(data_dir) if data_dir is not None else "synthetic"
+        else:
+            feasible_source = "given"
     tracker = Tracker(fit.model, view_camera, config, feasible, seed=seed)
     interrupted = False
     t0 = time.perf_counter()
@@ -137,6 +154,7 @@ def track(
             "hand_length_mm": fit.shape.hand_length_mm,
             "init_fit_error_mm": round(fit.mean_error_mm, 4) if "keypoints_3d_mm" in init else None,
             "config": config.to_dict(),
+            "feasible_space": feasible_source,
         }
         # In the stack: a side output that fails to open still closes result.json.
         writer = stack.enter_context(ResultWriter(out_path, KEYPOINT_NAMES, meta))

@@ -426,6 +426,26 @@ def test_cli_glove_folder_without_recordings(seq, tmp_path):
     assert_user_error(r, "holds none of")
 
 
+def test_result_names_the_feasible_space_it_searched(seq, tmp_path, monkeypatch):
+    from handtrack import pipeline
+
+    out = tmp_path / "r.json"
+    r = track_cli(seq, tmp_path, out=out)
+    assert r.returncode == 0, r.stderr[-2000:]
+    found = pipeline.default_data_dir()  # ../shared/data beside this checkout, if there
+    assert read_result(out)["feasible_space"] == (str(found) if found else "synthetic")
+    # An install away from the recordings tracks with the synthetic set: result.json
+    # says so, and so does stderr beside the progress bar.
+    monkeypatch.setattr(pipeline, "default_data_dir", lambda: None)
+    r = cli(
+        *("track", seq / "frames", "--camera", seq / "camera.json", "--init"),
+        *(seq / "init.json", "--out", out, "--config", seq / "fast.json"),
+    )
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "the feasible space is the built-in synthetic set" in r.stderr
+    assert read_result(out)["feasible_space"] == "synthetic"
+
+
 # ------------------------------------------------------------------ outputs
 
 
