@@ -32,7 +32,7 @@ import handtrack as ht
 import numpy as np
 from handtrack.config import TrackerConfig
 from handtrack.io import read_json
-from handtrack.pipeline import load_feasible_space
+from handtrack.pipeline import feasible_data_dir, load_feasible_space
 from handtrack.tracker import Tracker
 from paper_table import rendered_sequence  # this script's folder is on sys.path
 
@@ -91,11 +91,15 @@ def main() -> None:
     total = time.perf_counter() - t0
     total_cpu = time.process_time() - c0
     n = len(frames) - 1
+    # Which Psi: a run from an install away from the checkout finds no recordings and
+    # searches the synthetic set, another workload (BENCHMARKS.md, Tracker, session 30).
+    psi = feasible_data_dir(config)
     print(
         f"{a.config} on {seq.name}: {n / total:.2f} frames/s, {1000 * total / n:.1f} ms a frame, "
-        f"mean 2-D error {np.mean(errors):.2f} px"
+        f"mean 2-D error {np.mean(errors):.2f} px; Psi from {psi or 'the synthetic set'}"
     )
     figures = {
+        "feasible_space": str(psi) if psi else "synthetic",
         "fps": n / total,
         "ms_per_frame": 1000 * total / n,
         "mean_px": float(np.mean(errors)),

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from handtrack.glove import default_data_dir
 from test_bench_one_step import config_args
 
 REPO = Path(__file__).resolve().parents[2]
@@ -35,6 +36,9 @@ def test_frame_profile_accounts_for_the_frame(tmp_path):
     total = sum(f[f"{s}_ms"] for s in stages) + f["other_ms"]
     assert abs(total - f["ms_per_frame"]) < 1e-6 * f["ms_per_frame"], f
     assert 0 < f["mean_px"] < 10, f  # tracked from the truth of frame 0, five frames
+    # The run says which Psi it searched: the recordings beside this checkout, if any.
+    found = default_data_dir()
+    assert f["feasible_space"] == (str(found) if found else "synthetic"), f
     # CPU over wall time: at most every core, and some work in every stage.
     for key in ["cores_busy"] + [f"{s}_cores_busy" for s in stages]:
         assert 0 < f[key] <= (os.cpu_count() or 1) + 0.25, (key, f)
