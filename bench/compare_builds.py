@@ -151,8 +151,8 @@ def ask(p: subprocess.Popen, line: str) -> str:
 def compare_tracks(builds: dict, a: argparse.Namespace, tmp: str) -> None:
     """Both builds track the same rendered sequence, one frame each in shuffled
     turn: identical estimates, and the frame-time ratio."""
-    from handtrack.config import config_path
-    from handtrack.glove import default_data_dir
+    from handtrack.config import TrackerConfig, config_path
+    from handtrack.pipeline import feasible_data_dir
     from paper_table import rendered_sequence  # this script's folder is on sys.path
 
     seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
@@ -161,11 +161,12 @@ def compare_tracks(builds: dict, a: argparse.Namespace, tmp: str) -> None:
     # checkout, and an install elsewhere (--target) finds none and builds another
     # Psi: give both this checkout's.
     spec = json.loads(config_path(a.tracker).read_text())
-    if spec.get("glove_data") is None and default_data_dir() is not None:
-        spec["glove_data"] = str(default_data_dir())
+    data_dir = feasible_data_dir(TrackerConfig.load(a.tracker))
+    if data_dir is not None:
+        spec["glove_data"] = str(data_dir)
     config_file = Path(tmp) / "tracker.json"
     config_file.write_text(json.dumps(spec))
-    print(f"glove data: {spec.get('glove_data') or 'none (synthetic Psi)'}")
+    print(f"glove data: {data_dir or 'none (synthetic Psi)'}")
     args = (str(seq), str(config_file), str(a.seed))
     workers = {n: start_timer(p, *args, worker=TRACK_WORKER) for n, p in builds.items()}
     rng = np.random.default_rng(0)

@@ -32,7 +32,7 @@ import handtrack as ht
 import numpy as np
 from handtrack.config import TrackerConfig
 from handtrack.io import read_json
-from handtrack.pipeline import feasible_data_dir, load_feasible_space
+from handtrack.pipeline import feasible_source, load_feasible_space
 from handtrack.tracker import Tracker
 from paper_table import rendered_sequence  # this script's folder is on sys.path
 
@@ -93,13 +93,13 @@ def main() -> None:
     n = len(frames) - 1
     # Which Psi: a run from an install away from the checkout finds no recordings and
     # searches the synthetic set, another workload (BENCHMARKS.md, Tracker, session 30).
-    psi = feasible_data_dir(config)
+    psi = feasible_source(config)
     print(
         f"{a.config} on {seq.name}: {n / total:.2f} frames/s, {1000 * total / n:.1f} ms a frame, "
-        f"mean 2-D error {np.mean(errors):.2f} px; Psi from {psi or 'the synthetic set'}"
+        f"mean 2-D error {np.mean(errors):.2f} px; Psi from {psi}"
     )
     figures = {
-        "feasible_space": str(psi) if psi else "synthetic",
+        "feasible_space": psi,
         "fps": n / total,
         "ms_per_frame": 1000 * total / n,
         "mean_px": float(np.mean(errors)),

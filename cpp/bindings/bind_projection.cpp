@@ -117,10 +117,9 @@ void bind_projection(py::module_& m) {
           [](const Projector& p, const py::object& states, int rounds) {
             auto arr = as_rows(states, kStateDim, "states");
             const py::ssize_t n = arr.shape(0);
-            if (n < 1) throw py::value_error("states: expected at least one state");
             for (py::ssize_t i = 0; i < n; ++i)
               HandModel::check_state(arr.data() + i * kStateDim, "states");
-            ProjectionStageTimes t;
+            ProjectionStageTimes t;  // time_projection_stages refuses n < 1
             {
               py::gil_scoped_release release;
               t = time_projection_stages(p, arr.data(), int(n), rounds);

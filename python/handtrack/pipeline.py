@@ -80,6 +80,13 @@ def feasible_data_dir(config: TrackerConfig) -> Path | None:
     return data_dir
 
 
+def feasible_source(config: TrackerConfig) -> str:
+    """What ``load_feasible_space(config)`` builds Psi from, as result.json records it:
+    the recordings' folder, or "synthetic"."""
+    data_dir = feasible_data_dir(config)
+    return str(data_dir) if data_dir is not None else "synthetic"
+
+
 def load_feasible_space(config: TrackerConfig, seed: int = 0):
     """Psi from ``feasible_data_dir(config)``, else the built-in synthetic set (the
     package works without data)."""
@@ -130,14 +137,13 @@ def track(
     # Which Psi the track searched: the recordings' folder, the synthetic set, or the
     # caller's own (written to result.json: an install away from the data falls back
     # to the synthetic set, and tracks differently).
-    feasible_source = None
+    psi_source = None
     if config.method == "mcnm":
         if feasible is None:
-            data_dir = feasible_data_dir(config)
+            psi_source = feasible_source(config)
             feasible = load_feasible_space(config, seed=seed)
-            feasible_source = str(data_dir) if data_dir is not None else "synthetic"
         else:
-            feasible_source = "given"
+            psi_source = "given"
     tracker = Tracker(fit.model, view_camera, config, feasible, seed=seed)
     interrupted = False
     t0 = time.perf_counter()
@@ -154,7 +160,7 @@ def track(
             "hand_length_mm": fit.shape.hand_length_mm,
             "init_fit_error_mm": round(fit.mean_error_mm, 4) if "keypoints_3d_mm" in init else None,
             "config": config.to_dict(),
-            "feasible_space": feasible_source,
+            "feasible_space": psi_source,
         }
         # In the stack: a side output that fails to open still closes result.json.
         writer = stack.enter_context(ResultWriter(out_path, KEYPOINT_NAMES, meta))
