@@ -19,6 +19,12 @@ search does). The machine is shared and its speed drifts by 10-40 % within
 minutes, so the figure is the median of the per-round ratios, not a ratio of
 medians. The last line is one JSON object.
 
+With --search CONFIG the evaluations are those of that configuration's search (its
+projection and likelihood: the edge table, the XOR row step, gating, the inset; as
+the last rows of bench/likelihood.py), compared and timed on the same scene:
+
+    python bench/compare_builds.py --other /tmp/htold --search configs/paper_one_pass.json
+
 With --tracker CONFIG both builds instead track the same rendered sequence as
 bench/frame_profile.py does (from the truth of frame 0, --seed), one frame each in
 shuffled turn: the estimates must be equal on every frame, and the figure is the
@@ -44,7 +50,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 
 WORKER = r"""
-import json, math, sys, time
+import json, math, os, sys, time
 sys.path.insert(0, sys.argv[1])
 import numpy as np, handtrack as ht
 from handtrack import _core
@@ -55,8 +61,18 @@ rng = np.random.default_rng(0)
 n = int(sys.argv[3])
 mixed = bench.perturbed(x, n, rng)
 held = bench.held_global(x, n, rng)
+search = os.environ.get("HANDTRACK_COMPARE_SEARCH")
+if search:  # --search CONFIG: that configuration's projection and likelihood
+    from handtrack.config import TrackerConfig
+    cfg = TrackerConfig.from_file(search)
+    searched = _core.HandEvaluator(
+        ht.Projector(proj.model, proj.camera, cfg.projection_config()), cfg.likelihood_config()
+    )
 if sys.argv[2] == "values":
     out = {}
+    if search:
+        for name, st in (("mixed", mixed), ("held", held)):
+            out[f"{name}_search"] = searched.log_likelihood(obs, st, num_threads=1)
     for w in (6, 10, 20):
         for gate in (False, True):
             cfg = ht.LikelihoodConfig(search_px=w, orientation_gating=gate)
@@ -67,7 +83,9 @@ if sys.argv[2] == "values":
 else:
     # Serve timed batches: one line in ("mixed" or "held"), microseconds per
     # evaluation out, until stdin closes.
-    ev = _core.HandEvaluator(proj, ht.LikelihoodConfig(orientation_gating=True))
+    ev = searched if search else _core.HandEvaluator(
+        proj, ht.LikelihoodConfig(orientation_gating=True)
+    )
     sets = {"mixed": mixed, "held": held}
     print("ready", flush=True)
     for line in sys.stdin:
@@ -211,6 +229,12 @@ def main() -> None:
         type=Path,
         help="a TrackerConfig JSON: compare whole tracked frames instead of evaluations",
     )
+    ap.add_argument(
+        "--search",
+        type=Path,
+        help="a TrackerConfig JSON: evaluations as its search runs them (its projection and "
+        "likelihood: edge table, XOR row step, gating, inset) instead of the bench scene's",
+    )
     ap.add_argument("--sequence", default="paper", help="with --tracker: the rendered sequence")
     ap.add_argument("--frames", type=int, default=60, help="with --tracker")
     ap.add_argument("--seed", type=int, default=0, help="with --tracker: sequence and tracker")
@@ -219,6 +243,10 @@ def main() -> None:
     if not (a.other / "handtrack").is_dir():
         sys.exit(f"--other: no handtrack package in {a.other}")
     builds = {"this": None, "other": str(a.other)}
+    # The workers inherit the configuration --search names (and nothing else's).
+    os.environ.pop("HANDTRACK_COMPARE_SEARCH", None)
+    if a.search:
+        os.environ["HANDTRACK_COMPARE_SEARCH"] = str(a.search.resolve())
     if a.tracker:
         with tempfile.TemporaryDirectory() as tmp:
             compare_tracks(builds, a, tmp)
@@ -246,7 +274,12 @@ def main() -> None:
     for p in timers.values():
         p.stdin.close()
         p.wait()
-    figures = {"identical": not differ, "rounds": a.rounds}
+    figures = {
+        "identical": not differ,
+        "sets": len(keys),
+        "search": str(a.search) if a.search else None,
+        "rounds": a.rounds,
+    }
     for kind in ("mixed", "held"):
         this, other = times["this"][kind], times["other"][kind]
         ratio = statistics.median(o / t for o, t in zip(other, this))

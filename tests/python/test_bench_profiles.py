@@ -101,6 +101,21 @@ def test_compare_builds_finds_a_build_identical_to_itself():
         assert 0.2 < f[f"{kind}_speedup"] < 5, f  # the same build: near 1 on a quiet machine
 
 
+def test_compare_builds_evaluates_as_a_configurations_search():
+    import handtrack
+
+    installed = Path(handtrack.__file__).resolve().parent.parent
+    config = REPO / "configs" / "paper_one_pass.json"
+    f = run(
+        "compare_builds.py",
+        *("--other", str(installed), "--search", str(config), "--rounds", "2", "--states", "100"),
+    )
+    # The 12 sets of the bench scene's likelihoods, and the search's mixed and held.
+    assert f["identical"] is True and f["sets"] == 14, f
+    assert f["search"] == str(config), f
+    assert f["mixed_us_this"] > 0 and f["held_us_other"] > 0, f
+
+
 def test_compare_builds_tracks_the_same_frames_with_the_same_build(tmp_path):
     import handtrack
 
