@@ -127,6 +127,41 @@ struct SmallestK {
   }
 };
 
+// What the principal-axes tree must tell: the nearest sample, and whether
+// another lies within margin(best) of it. A k = 2 search bounds itself by the
+// runner-up's distance; this one by the nearest's plus that margin (and a
+// hair more, so that the decision below sees every runner-up that could
+// count), which prunes as a k = 1 search does.
+class NearestAndRunnerUp : public flann::ResultSet<double> {
+ public:
+  explicit NearestAndRunnerUp(double abs_margin) : abs_margin_(abs_margin) {}
+  bool full() const override { return best_ < kInf; }
+  void addPoint(double dist, size_t index) override {
+    if (dist < best_) {
+      second_ = best_;
+      best_ = dist;
+      index_ = index;
+      bound_ = (best_ + margin()) * (1.0 + 1e-12);
+    } else if (dist < second_) {
+      second_ = dist;
+    }
+  }
+  double worstDist() const override { return bound_; }
+  // The tie margin of FeasibleSpace::Impl::unique_nearest.
+  double margin() const { return 1e-9 * best_ + abs_margin_; }
+  // The nearest if no other sample is within margin() of it, else -1: the
+  // decision `d2[1] - d2[0] > margin` of the two nearest, whose runner-up,
+  // where it could fail, lies within the bound and was seen.
+  std::ptrdiff_t unique() const {
+    return best_ < kInf && second_ - best_ > margin() ? std::ptrdiff_t(index_) : -1;
+  }
+
+ private:
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+  double abs_margin_, best_ = kInf, second_ = kInf, bound_ = kInf;
+  size_t index_ = 0;
+};
+
 }  // namespace
 
 struct FeasibleSpace::Impl {
@@ -192,6 +227,8 @@ struct FeasibleSpace::Impl {
   // The nearest sample by the principal-axes tree if it is unique: its two
   // nearest differ by more than any rounding of the rotation could (it puts
   // ~1e-15 max_abs^2 into a squared distance; the margin is 1e5x that), else -1.
+  // (Before session 31: a k = 2 search and `d2[1] - d2[0] > margin`; the same
+  // decisions, from fewer leaves.)
   std::ptrdiff_t unique_nearest(const double* theta) const {
     double q[kMaxStackDim];
     for (int j = 0; j < dim; ++j) {
@@ -199,13 +236,9 @@ struct FeasibleSpace::Impl {
       for (int i = 0; i < dim; ++i) v += (theta[i] - mean[i]) * axes(i, j);
       q[j] = v;
     }
-    flann::KNNSimpleResultSet<double> result(2);
+    NearestAndRunnerUp result(1e-9 * (1.0 + max_abs * max_abs));
     principal->findNeighbors(result, q, search);
-    size_t idx[2] = {0, 0};
-    double d2[2] = {0, 0};
-    result.copy(idx, d2, 2, /*sorted=*/true);
-    const double margin = 1e-9 * d2[0] + 1e-9 * (1.0 + max_abs * max_abs);
-    return d2[1] - d2[0] > margin ? std::ptrdiff_t(idx[0]) : -1;
+    return result.unique();
   }
   static constexpr int kMaxStackDim = 64;
   bool has_principal() const { return principal != nullptr && dim <= kMaxStackDim; }
