@@ -29,6 +29,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("--bvh", type=Path, help="motion as BVH")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--config", help=CONFIG_HELP)
+    p.add_argument(
+        "--ensemble",
+        type=int,
+        metavar="N",
+        help="track with N independent trackers and report their medoid (N times the "
+        'time; overrides the configuration\'s "ensemble")',
+    )
     p.add_argument("--max-frames", type=int, help="stop after this many frames")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -41,6 +48,8 @@ def run(args) -> int:
     config = TrackerConfig.load(args.config) if args.config else TrackerConfig()
     if args.method:
         config = config.replace(method=args.method)
+    if args.ensemble is not None:
+        config = config.replace(ensemble=args.ensemble)
     for name in ("overlay", "csv", "bvh"):
         path = getattr(args, name)
         if path is not None and not path.parent.is_dir():

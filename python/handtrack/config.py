@@ -197,6 +197,10 @@ class TrackerConfig:
     # of 25 (session 17). Applied by handtrack.pipeline.track (the ``handtrack track``
     # command); Tracker.step returns the unsmoothed estimate.
     smooth_output: bool = True
+    # Beyond the paper, off (1): N independent trackers (seeds seed + 1000 i) and, per
+    # frame, the estimate of their medoid in 2-D keypoints (handtrack.ensemble). N times
+    # the evaluations; a member that loses the hand is outvoted by the others.
+    ensemble: int = 1
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
     # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
     # in the paper (which favours poses that show more outline).
@@ -512,6 +516,11 @@ class TrackerConfig:
             integer(self.polish_band_px) and 0 <= self.polish_band_px <= 1000,
             "polish_band_px",
             "an integer number of pixels in [0, 1000] (0: no band)",
+        )
+        check(
+            integer(self.ensemble) and 1 <= self.ensemble <= 16,
+            "ensemble",
+            "an integer number of trackers in [1, 16]",
         )
         check(
             number(self.polish_min_precision) and 0 <= self.polish_min_precision <= 1,

@@ -16,6 +16,7 @@ import numpy as np
 from . import mirror
 from .calibration import FitResult, fit_to_keypoints, fit_to_keypoints_2d
 from .config import TrackerConfig
+from .ensemble import make_tracker
 from .feasible import build_feasible_space
 from .frames import FrameSource, read_ahead
 from .glove import default_data_dir
@@ -23,7 +24,6 @@ from .io import read_init
 from .model import KEYPOINT_NAMES, Camera
 from .results import AnglesCsvWriter, ResultWriter, frame_record
 from .smoothing import OutputSmoother
-from .tracker import Tracker
 
 
 @dataclass
@@ -144,7 +144,7 @@ def track(
             feasible = load_feasible_space(config, seed=seed)
         else:
             psi_source = "given"
-    tracker = Tracker(fit.model, view_camera, config, feasible, seed=seed)
+    tracker = make_tracker(fit.model, view_camera, config, feasible, seed=seed)
     interrupted = False
     t0 = time.perf_counter()
     with ExitStack() as stack:
@@ -201,6 +201,15 @@ def track(
 
         def emit(index, frame, est, state):
             state = mirror.mirror_state(state) if hand == "left" else state
+            extra = {
+                "log_likelihood": round(est.log_likelihood, 4),
+                "evaluations": est.nfev,
+                "polished": est.polished,
+                "smoothed": smoother is not None,
+            }
+            if est.ensemble_member is not None:  # config.ensemble > 1
+                extra["ensemble_member"] = est.ensemble_member
+                extra["ensemble_spread_px"] = round(est.ensemble_spread_px, 4)
             writer.write_frame(
                 frame_record(
                     index,
@@ -209,12 +218,7 @@ def track(
                     camera,
                     est.quality,
                     est.lost,
-                    extra={
-                        "log_likelihood": round(est.log_likelihood, 4),
-                        "evaluations": est.nfev,
-                        "polished": est.polished,
-                        "smoothed": smoother is not None,
-                    },
+                    extra=extra,
                     handedness=hand,
                 )
             )

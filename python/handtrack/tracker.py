@@ -93,6 +93,10 @@ class FrameEstimate:
     nfev: int  # likelihood evaluations this frame
     parts: object  # LikelihoodParts of the estimate
     polished: bool = False  # state is the output polish's (polish_output), not the search's
+    # TrackerConfig.ensemble > 1 (handtrack.ensemble): the member reported, and its mean
+    # 2-D keypoint distance to the other members' estimates (px).
+    ensemble_member: int | None = None
+    ensemble_spread_px: float | None = None
 
 
 @lru_cache(maxsize=1)

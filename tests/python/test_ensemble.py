@@ -1,0 +1,152 @@
+"""TrackerConfig.ensemble: independent trackers reported by their medoid."""
+
+import json
+import subprocess
+import sys
+
+import cv2
+import handtrack as ht
+import numpy as np
+import pytest
+from handtrack.config import TrackerConfig
+from handtrack.ensemble import (
+    MEMBER_SEED_STRIDE,
+    EnsembleTracker,
+    make_tracker,
+    medoid,
+)
+from handtrack.feasible import build_feasible_space
+from handtrack.io import read_json
+from handtrack.pipeline import track
+from handtrack.results import read_result
+from handtrack.synth import make_sequence
+from handtrack.tracker import Tracker
+
+LIGHT = dict(
+    finger_simplices=6,
+    global_simplices=4,
+    max_iter_discrete=10,
+    max_iter_continuous=10,
+    max_iter_global=15,
+)
+
+
+def medoid_by_loops(kp):
+    """The medoid by its definition, one pair at a time."""
+    n = len(kp)
+    totals = [
+        sum(np.mean(np.hypot(*(kp[i] - kp[j]).T)) for j in range(n) if j != i) for i in range(n)
+    ]
+    best = min(range(n), key=lambda i: (totals[i], i))
+    return best, totals[best] / max(n - 1, 1)
+
+
+def test_medoid_against_its_definition():
+    rng = np.random.default_rng(0)
+    for n in (1, 2, 3, 5):
+        for _ in range(20):
+            kp = rng.normal(0, 5, (n, 21, 2)) + rng.normal(0, 50, (1, 21, 2))
+            kp[rng.integers(n)] += rng.normal(0, 40, (21, 2))  # one member far off
+            got, spread = medoid(kp)
+            want, want_spread = medoid_by_loops(kp)
+            assert got == want
+            assert spread == pytest.approx(want_spread, rel=1e-12)
+    # An outvoted member: two agree, one is 30 px off.
+    base = rng.normal(100, 20, (21, 2))
+    kp = np.stack([base + 30, base, base - 0.5])
+    assert medoid(kp)[0] == 1
+    # Ties go to the lowest index; a single estimate is its own medoid.
+    assert medoid(np.stack([base, base]))[0] == 0
+    assert medoid(base[None]) == (0, 0.0)
+
+
+@pytest.mark.parametrize("shape", [(0, 21, 2), (3, 21), (3, 21, 3)])
+def test_medoid_bad_shapes(shape):
+    with pytest.raises(ValueError, match="keypoints_px"):
+        medoid(np.zeros(shape))
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seq") / "paper"
+    make_sequence("paper", out, n_frames=5, seed=3)
+    return out
+
+
+@pytest.fixture(scope="module")
+def feasible():
+    space, _ = build_feasible_space(None, synthetic_size=20000, seed=0)
+    return space
+
+
+@pytest.fixture(scope="module")
+def scene(sequence):
+    """(camera, model, frames, frame 0's true state) of the sequence."""
+    gt = read_json(sequence / "gt.json")
+    camera = ht.Camera.from_json(sequence / "camera.json")
+    model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
+    frames = [cv2.imread(str(p)) for p in sorted((sequence / "frames").iterdir())]
+    return camera, model, frames, np.asarray(gt["frames"][0]["state"], dtype=float)
+
+
+def test_members_track_as_single_trackers_and_the_medoid_is_reported(scene, feasible):
+    camera, model, frames, state0 = scene
+    config = TrackerConfig(**LIGHT, ensemble=3)
+    ensemble = make_tracker(model, camera, config, feasible, seed=7)
+    assert isinstance(ensemble, EnsembleTracker) and len(ensemble.members) == 3
+    single = [
+        Tracker(model, camera, TrackerConfig(**LIGHT), feasible, seed=7 + MEMBER_SEED_STRIDE * i)
+        for i in range(3)
+    ]
+    ensemble.initialise(frames[0], state0)
+    for t in single:
+        t.initialise(frames[0], state0)
+    for frame in frames[1:]:
+        est = ensemble.step(frame)
+        alone = [t.step(frame) for t in single]
+        # Each member is the single tracker with its seed, to the last bit (history:
+        # the search's estimates; nothing polishes them here).
+        for member, a in zip(ensemble.members, alone):
+            np.testing.assert_array_equal(member.history[-1], a.state)
+        kp = np.stack([camera.project(model.keypoints(a.state)) for a in alone])
+        pick, spread = medoid_by_loops(kp)
+        assert est.ensemble_member == pick
+        np.testing.assert_array_equal(est.state, alone[pick].state)
+        assert est.nfev == sum(a.nfev for a in alone)
+        assert est.ensemble_spread_px == pytest.approx(spread, rel=1e-12)
+    assert isinstance(make_tracker(model, camera, TrackerConfig(**LIGHT), feasible), Tracker)
+
+
+def test_track_writes_the_ensemble_fields(sequence, tmp_path, feasible):
+    out = tmp_path / "result.json"
+    track(
+        sequence / "frames",
+        sequence / "camera.json",
+        sequence / "init.json",
+        out,
+        config=TrackerConfig(**LIGHT, ensemble=2),
+        seed=1,
+        progress=False,
+        feasible=feasible,
+    )
+    doc = read_result(out)
+    assert doc["config"]["ensemble"] == 2 and len(doc["frames"]) == 5
+    for f in doc["frames"]:
+        assert f["ensemble_member"] in (0, 1) and f["ensemble_spread_px"] >= 0
+
+
+def test_cli_ensemble_flag(sequence, tmp_path):
+    out = tmp_path / "r.json"
+    args = [sys.executable, "-m", "handtrack", "track", str(sequence / "frames")]
+    args += ["--camera", str(sequence / "camera.json"), "--init", str(sequence / "init.json")]
+    args += ["--out", str(out), "--max-frames", "2", "--no-progress"]
+    cfg = tmp_path / "light.json"
+    cfg.write_text(json.dumps(LIGHT))
+    r = subprocess.run(
+        [*args, "--config", str(cfg), "--ensemble", "2"], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    doc = read_result(out)
+    assert doc["config"]["ensemble"] == 2 and "ensemble_member" in doc["frames"][1]
+    r = subprocess.run([*args, "--ensemble", "0"], capture_output=True, text=True)
+    assert r.returncode == 2 and "ensemble" in r.stderr and "Traceback" not in r.stderr
