@@ -5,7 +5,8 @@ draws lose the hand in other places (BENCHMARKS.md, Tracker, session 29). So
 ``TrackerConfig.ensemble`` = N runs N trackers side by side, member i with seed
 ``seed + 1000 i``, each with its own particles, and reports on every frame the
 estimate of the member whose 2-D keypoints lie nearest the others' (the medoid:
-the least summed mean keypoint distance). A member that has lost the hand is
+the least summed mean keypoint distance; of two members, the one of higher
+likelihood). A member that has lost the hand is
 outvoted while the others agree. The members never see each other's estimates, so
 member i tracks exactly as a single tracker with its seed would. (Handing the
 medoid's particles to members far from it was measured and dropped: BENCHMARKS.md,
@@ -31,13 +32,20 @@ def keypoint_distances(keypoints_px: np.ndarray) -> np.ndarray:
     return np.linalg.norm(kp[:, None] - kp[None, :], axis=-1).mean(axis=-1)
 
 
-def medoid(keypoints_px: np.ndarray) -> tuple[int, float]:
+def medoid(keypoints_px: np.ndarray, scores=None) -> tuple[int, float]:
     """(N, K, 2) keypoints of N estimates -> (index of the medoid, its mean distance
-    to the others in px). Ties go to the lowest index; one estimate is its own medoid
-    at distance 0."""
+    to the others in px). Ties go to the highest of ``scores`` (N,) where given, then
+    to the lowest index; one estimate is its own medoid at distance 0. Two estimates
+    always tie, so with two members the better-scoring one is reported."""
     totals = keypoint_distances(keypoints_px).sum(axis=1)
-    best = int(np.argmin(totals))
-    return best, float(totals[best] / max(len(totals) - 1, 1))
+    n = len(totals)
+    if scores is None:
+        scores = np.zeros(n)
+    scores = np.asarray(scores, dtype=float)
+    if scores.shape != (n,) or np.isnan(scores).any():
+        raise ValueError(f"scores: expected ({n},) numbers without NaN, got {scores}")
+    best = int(np.lexsort((np.arange(n), -scores, totals))[0])
+    return best, float(totals[best] / max(n - 1, 1))
 
 
 class EnsembleTracker:
@@ -62,7 +70,7 @@ class EnsembleTracker:
         keypoints = np.stack(
             [self.camera.project(self.model.keypoints(e.state)) for e in estimates]
         )
-        pick, spread = medoid(keypoints)
+        pick, spread = medoid(keypoints, [e.log_likelihood for e in estimates])
         return replace(
             estimates[pick],
             nfev=sum(e.nfev for e in estimates),
