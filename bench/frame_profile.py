@@ -31,6 +31,7 @@ import cv2
 import handtrack as ht
 import numpy as np
 from handtrack.config import TrackerConfig
+from handtrack.ensemble import make_tracker
 from handtrack.io import read_json
 from handtrack.pipeline import feasible_source, load_feasible_space
 from handtrack.tracker import Tracker
@@ -53,32 +54,38 @@ def main() -> None:
     camera = ht.Camera.from_json(seq / "camera.json")
     model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
     frames = [cv2.imread(str(p)) for p in sorted((seq / "frames").iterdir())]
-    tracker = Tracker(model, camera, config, load_feasible_space(config, seed=0), seed=a.seed)
+    feasible = load_feasible_space(config, seed=0)
+    tracker = make_tracker(model, camera, config, feasible, seed=a.seed)  # config.ensemble
 
     seconds = collections.defaultdict(float)
     cpu = collections.defaultdict(float)  # process CPU time, all threads
     evals = collections.defaultdict(int)
-    run, observe = tracker._run, tracker.observe
 
-    def timed_run(obs, starts, simplices, free, *args, evaluator=None, **kw):
-        stage = STAGE.get(len(free), f"{len(free)}_dof")
-        if evaluator is not None and stage == "global":
-            stage = "polish_global"
-        t, c = time.perf_counter(), time.process_time()
-        r = run(obs, starts, simplices, free, *args, evaluator=evaluator, **kw)
-        seconds[stage] += time.perf_counter() - t
-        cpu[stage] += time.process_time() - c
-        evals[stage] += int(r["nfev"].sum())
-        return r
+    def add_timers(member: Tracker) -> None:
+        run, observe = member._run, member.observe
 
-    def timed_observe(frame):
-        t, c = time.perf_counter(), time.process_time()
-        obs = observe(frame)
-        seconds["observe"] += time.perf_counter() - t
-        cpu["observe"] += time.process_time() - c
-        return obs
+        def timed_run(obs, starts, simplices, free, *args, evaluator=None, **kw):
+            stage = STAGE.get(len(free), f"{len(free)}_dof")
+            if evaluator is not None and stage == "global":
+                stage = "polish_global"
+            t, c = time.perf_counter(), time.process_time()
+            r = run(obs, starts, simplices, free, *args, evaluator=evaluator, **kw)
+            seconds[stage] += time.perf_counter() - t
+            cpu[stage] += time.process_time() - c
+            evals[stage] += int(r["nfev"].sum())
+            return r
 
-    tracker._run, tracker.observe = timed_run, timed_observe
+        def timed_observe(frame):
+            t, c = time.perf_counter(), time.process_time()
+            obs = observe(frame)
+            seconds["observe"] += time.perf_counter() - t
+            cpu["observe"] += time.process_time() - c
+            return obs
+
+        member._run, member.observe = timed_run, timed_observe
+
+    for member in getattr(tracker, "members", [tracker]):  # an ensemble's, or the one
+        add_timers(member)
     tracker.initialise(frames[0], np.asarray(gt["frames"][0]["state"], dtype=float))
     seconds.clear()  # frame 0's observation belongs to the initialisation
     cpu.clear()

@@ -42,6 +42,14 @@ def test_frame_profile_accounts_for_the_frame(tmp_path):
     # CPU over wall time: at most every core, and some work in every stage.
     for key in ["cores_busy"] + [f"{s}_cores_busy" for s in stages]:
         assert 0 < f[key] <= (os.cpu_count() or 1) + 0.25, (key, f)
+    # An ensemble's members are all timed: two members, about twice the evaluations
+    # (member 0 is the single tracker; member 1's draws differ).
+    (pair,) = config_args(tmp_path, {"pair": {"refine_particles": 1, "ensemble": 2}})[1:]
+    g = run("frame_profile.py", "--config", pair, "--frames", "6", "--out", str(tmp_path / "t"))
+    for stage in stages[1:]:
+        assert 1.5 < g[f"{stage}_evals"] / f[f"{stage}_evals"] < 2.5, (stage, f, g)
+    total = sum(g[f"{s}_ms"] for s in stages) + g["other_ms"]
+    assert g["other_ms"] >= 0 and abs(total - g["ms_per_frame"]) < 1e-6 * g["ms_per_frame"]
 
 
 def test_likelihood_bias_sees_the_inset_move_the_depth_optimum(tmp_path):
@@ -85,7 +93,7 @@ def test_likelihood_bench_names_its_figures_and_checks_the_palm_reuse():
         assert f[f"edge_table_speedup_320x240{tag}"] > 0, f
         assert f[f"edge_table_build_ms_320x240{tag}"] > 0, f
     assert f["speedup_vs_reference_320x240_edge_table"] > 0, f
-    for config in ("fast", "paper_one_pass", "realtime"):  # every configs/*.json
+    for config in ("fast", "fast_pair", "paper_one_pass", "realtime"):  # every configs/*.json
         for states in ("mixed", "held"):
             assert f[f"us_per_eval_1core_320x240_{config}_{states}"] > 0, f
 
