@@ -8,7 +8,7 @@ from pathlib import Path
 # The --config option of every command that tracks (track, demo).
 CONFIG_HELP = (
     "tracker configuration: a JSON file, or the name of a shipped one "
-    "(fast, paper_one_pass, realtime; default: the paper's own schedule)"
+    "(fast, fast_pair, paper_one_pass, realtime; default: the paper's own schedule)"
 )
 
 

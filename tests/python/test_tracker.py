@@ -864,7 +864,8 @@ def test_cli_user_errors_are_clear(sequence, tmp_path):
         "--init",
         str(sequence / "init.json"),
     )
-    assert r.returncode == 2 and "shipped configuration (fast, paper_one_pass" in r.stderr
+    assert r.returncode == 2
+    assert "shipped configuration (fast, fast_pair, paper_one_pass" in r.stderr
 
 
 def test_cli_tracks_with_a_shipped_configuration_by_name(sequence, tmp_path):
@@ -939,7 +940,7 @@ def test_shipped_configs_load_by_name_from_the_installed_package():
 
     from handtrack.config import CONFIG_DIR, shipped_configs
 
-    assert shipped_configs() == ["fast", "paper_one_pass", "realtime"]
+    assert shipped_configs() == ["fast", "fast_pair", "paper_one_pass", "realtime"]
     repo_configs = Path(__file__).resolve().parents[2] / "configs"
     for name in shipped_configs():
         config = TrackerConfig.load(name)
