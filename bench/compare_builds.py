@@ -169,7 +169,7 @@ def ask(p: subprocess.Popen, line: str) -> str:
 def compare_tracks(builds: dict, a: argparse.Namespace, tmp: str) -> None:
     """Both builds track the same rendered sequence, one frame each in shuffled
     turn: identical estimates, and the frame-time ratio."""
-    from handtrack.config import TrackerConfig, config_path
+    from handtrack.config import TrackerConfig, config_path, read_config_dict
     from handtrack.pipeline import feasible_data_dir
     from paper_table import rendered_sequence  # this script's folder is on sys.path
 
@@ -178,7 +178,7 @@ def compare_tracks(builds: dict, a: argparse.Namespace, tmp: str) -> None:
     # Without "glove_data" each build would look for the recordings next to its own
     # checkout, and an install elsewhere (--target) finds none and builds another
     # Psi: give both this checkout's.
-    spec = json.loads(config_path(a.tracker).read_text())
+    spec = read_config_dict(config_path(a.tracker))  # its "base" resolved
     data_dir = feasible_data_dir(TrackerConfig.load(a.tracker))
     if data_dir is not None:
         spec["glove_data"] = str(data_dir)

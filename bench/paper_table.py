@@ -35,7 +35,7 @@ from pathlib import Path
 
 import handtrack as ht
 import numpy as np
-from handtrack.config import TrackerConfig, config_path
+from handtrack.config import TrackerConfig, config_path, read_config_dict
 from handtrack.metrics import evaluate_track
 from handtrack.pipeline import load_feasible_space, track
 from handtrack.synth import FingerSource, finger_source, make_sequence
@@ -132,7 +132,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.clutter_set:
         args.sequences, args.seeds = ["paper"], CLUTTER_SEEDS
-    base = json.loads(config_path(args.config).read_text()) if args.config else {}
+    base = read_config_dict(config_path(args.config)) if args.config else {}
     args.out.mkdir(parents=True, exist_ok=True)
     feasible = load_feasible_space(TrackerConfig(**base), seed=args.seed)  # its glove_data, ...
     source = finger_motion(args.fingers, base.get("glove_data"))

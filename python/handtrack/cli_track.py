@@ -5,10 +5,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from .config import shipped_configs
+
 # The --config option of every command that tracks (track, demo).
 CONFIG_HELP = (
     "tracker configuration: a JSON file, or the name of a shipped one "
-    "(fast, fast_pair, paper_one_pass, realtime; default: the paper's own schedule)"
+    f"({', '.join(shipped_configs())}; default: the paper's own schedule)"
 )
 
 

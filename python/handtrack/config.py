@@ -589,14 +589,15 @@ class TrackerConfig:
 
     @classmethod
     def from_file(cls, path) -> TrackerConfig:
-        from .io import read_json
-
-        return cls.from_dict(read_json(path, "config file"), source=str(path))
+        """A JSON file of TrackerConfig fields. ``"base"``: the configuration it starts
+        from (a shipped one's name, or a file's path relative to this file's folder),
+        whose fields it replaces; see :func:`read_config_dict`."""
+        return cls.from_dict(read_config_dict(path), source=str(path))
 
     @classmethod
     def load(cls, spec) -> TrackerConfig:
-        """A configuration shipped with the package by name (:func:`shipped_configs`:
-        "fast", "paper_one_pass", "realtime"), else a JSON file's path."""
+        """A configuration shipped with the package by name (:func:`shipped_configs`),
+        else a JSON file's path."""
         return cls.from_file(config_path(spec))
 
     def to_dict(self) -> dict:
@@ -624,6 +625,46 @@ def config_path(spec) -> Path:
             f"({', '.join(shipped_configs())})"
         )
     return path
+
+
+# Fields that hold a dict of another config's fields: a file's entries go over its
+# base's one by one, so {"base": "fast", "likelihood": {"num_samples": 100}} keeps fast's
+# edge inset and edge table.
+_DICT_FIELDS = ("likelihood", "clutter_likelihood", "polish_likelihood", "cues")
+
+
+def read_config_dict(path, _chain: tuple = ()) -> dict:
+    """A config file's fields with its ``"base"`` chain resolved: the base's fields, then
+    this file's over them (dict-valued fields such as ``likelihood`` merged entry by
+    entry). The base is a shipped configuration's name or a path relative to the
+    file's folder, and may have a base of its own."""
+    from .io import read_json
+
+    path = Path(path)
+    d = read_json(path, "config file")
+    if not isinstance(d, dict) or "base" not in d:
+        return d
+    d = dict(d)
+    base = d.pop("base")
+    if not isinstance(base, str) or not base:
+        raise ValueError(f"{path}: base must be a configuration's name or a file's path")
+    base_path = CONFIG_DIR / f"{base}.json" if base in shipped_configs() else path.parent / base
+    chain = (*_chain, path.resolve())
+    if base_path.resolve() in chain:
+        raise ValueError(f"{path}: base {base!r} leads back to {base_path} (a loop)")
+    if not base_path.exists():
+        raise ValueError(
+            f"{path}: base {base!r} is neither a shipped configuration "
+            f"({', '.join(shipped_configs())}) nor a file ({base_path})"
+        )
+    merged = read_config_dict(base_path, chain)
+    if not isinstance(merged, dict):
+        raise ValueError(f"config file: {base_path} (the base of {path}): expected a JSON object")
+    for key, value in d.items():
+        if key in _DICT_FIELDS and isinstance(value, dict) and isinstance(merged.get(key), dict):
+            value = {**merged[key], **value}
+        merged[key] = value
+    return merged
 
 
 def _apply(obj, fields: dict, what: str):

@@ -380,6 +380,8 @@ def test_cli_init_keypoints_outside_the_image(seq, tmp_path):
         ({"ensemble": 17}, "ensemble"),
         ([1, 2], "JSON object"),
         ({"glove_data": "/definitely/not/here"}, "glove_data"),
+        ({"base": "fsat"}, "base 'fsat' is neither a shipped configuration"),
+        ({"base": "cfg.json"}, "loop"),
     ],
 )
 def test_cli_bad_config(seq, tmp_path, cfg, needle):

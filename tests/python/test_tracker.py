@@ -245,6 +245,38 @@ def test_config_from_file_errors(tmp_path):
     assert TrackerConfig.from_file(p).finger_simplices == 7
 
 
+def test_config_base_is_the_starting_point_of_a_file(tmp_path):
+    """A file's fields go over its "base" (a shipped name, or a path relative to
+    the file, chained); dict-valued fields merge entry by entry, so a file that changes
+    one likelihood field keeps its base's others; loops and missing bases are errors."""
+    fast = TrackerConfig.load("fast")
+    assert TrackerConfig.load("fast_pair") == fast.replace(ensemble=2)
+    (tmp_path / "sub").mkdir()
+    mid = tmp_path / "sub" / "mid.json"
+    mid.write_text('{"base": "fast", "finger_simplices": 7, "likelihood": {"sigma_e_px": 3.0}}')
+    top = tmp_path / "top.json"
+    top.write_text('{"base": "sub/mid.json", "likelihood": {"edge_inset_px": 0.25}, "threads": 1}')
+    config = TrackerConfig.from_file(top)
+    assert config.finger_simplices == 7 and config.threads == 1
+    assert config.global_simplices == fast.global_simplices
+    assert fast.likelihood["edge_inset_px"] == 0.5 and "edge_table_directions" in fast.likelihood
+    assert config.likelihood == {**fast.likelihood, "sigma_e_px": 3.0, "edge_inset_px": 0.25}
+    assert config.clutter_likelihood == fast.clutter_likelihood
+    assert "base" not in config.to_dict()
+    mid.write_text('{"base": "../top.json"}')
+    with pytest.raises(ValueError, match="loop"):
+        TrackerConfig.from_file(top)
+    mid.write_text('{"base": "nowhere.json"}')
+    with pytest.raises(ValueError, match="neither a shipped configuration .* nor a file"):
+        TrackerConfig.from_file(top)
+    mid.write_text('{"base": 3}')
+    with pytest.raises(ValueError, match="base must be"):
+        TrackerConfig.from_file(top)
+    mid.write_text('{"base": "fast", "bogus": 1}')
+    with pytest.raises(ValueError, match="unknown key"):
+        TrackerConfig.from_file(top)
+
+
 def test_fit_from_2d_keypoints_and_hand_length():
     cam = ht.Camera(320, 240, 300, 300, 159.5, 119.5)
     model = ht.HandModel(ht.HandShape(185))
