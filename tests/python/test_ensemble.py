@@ -15,13 +15,12 @@ from handtrack.ensemble import (
     make_tracker,
     medoid,
 )
-from handtrack.feasible import build_feasible_space
 from handtrack.io import read_json
 from handtrack.pipeline import track
 from handtrack.results import read_result
-from handtrack.synth import make_sequence
 from handtrack.tracker import Tracker
 
+N_FRAMES = 5  # of conftest's sequence
 LIGHT = dict(
     finger_simplices=6,
     global_simplices=4,
@@ -78,25 +77,12 @@ def test_medoid_bad_shapes(shape):
 
 
 @pytest.fixture(scope="module")
-def sequence(tmp_path_factory):
-    out = tmp_path_factory.mktemp("seq") / "paper"
-    make_sequence("paper", out, n_frames=5, seed=3)
-    return out
-
-
-@pytest.fixture(scope="module")
-def feasible():
-    space, _ = build_feasible_space(None, synthetic_size=20000, seed=0)
-    return space
-
-
-@pytest.fixture(scope="module")
 def scene(sequence):
     """(camera, model, frames, frame 0's true state) of the sequence."""
     gt = read_json(sequence / "gt.json")
     camera = ht.Camera.from_json(sequence / "camera.json")
     model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
-    frames = [cv2.imread(str(p)) for p in sorted((sequence / "frames").iterdir())]
+    frames = [cv2.imread(str(p)) for p in sorted((sequence / "frames").iterdir())[:N_FRAMES]]
     return camera, model, frames, np.asarray(gt["frames"][0]["state"], dtype=float)
 
 
@@ -142,9 +128,10 @@ def test_track_writes_the_ensemble_fields(sequence, tmp_path, feasible):
         seed=1,
         progress=False,
         feasible=feasible,
+        max_frames=N_FRAMES,
     )
     doc = read_result(out)
-    assert doc["config"]["ensemble"] == 2 and len(doc["frames"]) == 5
+    assert doc["config"]["ensemble"] == 2 and len(doc["frames"]) == N_FRAMES
     for f in doc["frames"]:
         assert f["ensemble_member"] in (0, 1) and f["ensemble_spread_px"] >= 0
 

@@ -9,7 +9,6 @@ import pytest
 from handtrack import HandModel, HandShape, mirror
 from handtrack.bvh import bvh_channels, write_bvh
 from handtrack.config import TrackerConfig
-from handtrack.feasible import build_feasible_space
 from handtrack.io import read_init
 from handtrack.model import Camera
 from handtrack.pipeline import initial_fit, track
@@ -143,8 +142,7 @@ def test_read_init_returns_the_handedness(pair):
     np.testing.assert_array_equal(fit.state, expected.state)
 
 
-def test_a_left_hand_tracks_as_the_mirrored_right_hand(pair, tmp_path):
-    feasible, _ = build_feasible_space(None, synthetic_size=20000, seed=0)
+def test_a_left_hand_tracks_as_the_mirrored_right_hand(pair, tmp_path, feasible):
     docs = {}
     for name, seq in zip(("right", "left"), pair):
         out = tmp_path / f"{name}.json"

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from handtrack.calibration import fit_to_keypoints_2d
 from handtrack.config import TrackerConfig
-from handtrack.feasible import build_feasible_space
 from handtrack.metrics import evaluate_track
 from handtrack.pipeline import track
 from handtrack.resampling import (
@@ -39,19 +38,6 @@ FAST = dict(
     max_iter_continuous=30,
     max_iter_global=40,
 )
-
-
-@pytest.fixture(scope="module")
-def sequence(tmp_path_factory):
-    out = tmp_path_factory.mktemp("seq") / "paper"
-    make_sequence("paper", out, n_frames=8, seed=3)
-    return out
-
-
-@pytest.fixture(scope="module")
-def feasible():
-    space, _ = build_feasible_space(None, synthetic_size=20000, seed=0)
-    return space
 
 
 def run_track(sequence, tmp_path, feasible, name="result.json", **cfg):
