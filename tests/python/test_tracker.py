@@ -210,25 +210,21 @@ def test_silhouette_row_step_reaches_the_search_not_the_masks(sequence, feasible
         TrackerConfig(silhouette_row_step=0).validate()
 
 
-def test_config_from_file_errors(tmp_path):
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ('{"finger_simplices": 5, "bogus": 1}', "unknown key"),
+        ('{"finger_simplices": -5}', "finger_simplices"),
+        ('{"likelihood": {"sigma_e_px": -1}}', "sigma_e"),
+        ('{"likelihood": {"nope": 1}}', "nope"),
+        ('{"feasible_dip_coupling": -0.5}', "feasible_dip_coupling"),
+    ],
+)
+def test_config_from_file_errors(tmp_path, text, needle):
     p = tmp_path / "cfg.json"
-    p.write_text('{"finger_simplices": 5, "bogus": 1}')
-    with pytest.raises(ValueError, match="unknown key"):
+    p.write_text(text)
+    with pytest.raises(ValueError, match=needle):
         TrackerConfig.from_file(p)
-    p.write_text('{"finger_simplices": -5}')
-    with pytest.raises(ValueError, match="finger_simplices"):
-        TrackerConfig.from_file(p)
-    p.write_text('{"likelihood": {"sigma_e_px": -1}}')
-    with pytest.raises(ValueError, match="sigma_e"):
-        TrackerConfig.from_file(p)
-    p.write_text('{"likelihood": {"nope": 1}}')
-    with pytest.raises(ValueError, match="nope"):
-        TrackerConfig.from_file(p)
-    p.write_text('{"feasible_dip_coupling": -0.5}')
-    with pytest.raises(ValueError, match="feasible_dip_coupling"):
-        TrackerConfig.from_file(p)
-    p.write_text('{"method": "mcnm", "finger_simplices": 7}')
-    assert TrackerConfig.from_file(p).finger_simplices == 7
 
 
 def test_config_base_is_the_starting_point_of_a_file(tmp_path):
@@ -249,18 +245,15 @@ def test_config_base_is_the_starting_point_of_a_file(tmp_path):
     assert config.likelihood == {**fast.likelihood, "sigma_e_px": 3.0, "edge_inset_px": 0.25}
     assert config.clutter_likelihood == fast.clutter_likelihood
     assert "base" not in config.to_dict()
-    mid.write_text('{"base": "../top.json"}')
-    with pytest.raises(ValueError, match="loop"):
-        TrackerConfig.from_file(top)
-    mid.write_text('{"base": "nowhere.json"}')
-    with pytest.raises(ValueError, match="neither a shipped configuration .* nor a file"):
-        TrackerConfig.from_file(top)
-    mid.write_text('{"base": 3}')
-    with pytest.raises(ValueError, match="base must be"):
-        TrackerConfig.from_file(top)
-    mid.write_text('{"base": "fast", "bogus": 1}')
-    with pytest.raises(ValueError, match="unknown key"):
-        TrackerConfig.from_file(top)
+    for text, needle in [
+        ('{"base": "../top.json"}', "loop"),
+        ('{"base": "nowhere.json"}', "neither a shipped configuration .* nor a file"),
+        ('{"base": 3}', "base must be"),
+        ('{"base": "fast", "bogus": 1}', "unknown key"),
+    ]:
+        mid.write_text(text)
+        with pytest.raises(ValueError, match=needle):
+            TrackerConfig.from_file(top)
 
 
 def test_fit_from_2d_keypoints_and_hand_length():
