@@ -14,6 +14,10 @@ machine the stage keeps working. libgomp's threads spin while they wait, which
 counts as busy; run with OMP_WAIT_POLICY=passive to see the idle share (it hardly
 changes the speed here).
 
+An ensemble configuration (``"ensemble": N``) has every member timed, one member after
+another, so its frames/s here are those of members in turn; `handtrack track` and
+bench/paper_table.py step them side by side (handtrack/ensemble.py).
+
 The last line is one JSON object: `fps`, `ms_per_frame`, `mean_px` (2-D keypoint
 error against the ground truth), `cores_busy`, and per stage `{stage}_ms`,
 `{stage}_evals`, `{stage}_us_per_eval` and `{stage}_cores_busy`, plus `other_ms`.
@@ -31,7 +35,7 @@ import cv2
 import handtrack as ht
 import numpy as np
 from handtrack.config import TrackerConfig
-from handtrack.ensemble import make_tracker
+from handtrack.ensemble import EnsembleTracker
 from handtrack.io import read_json
 from handtrack.pipeline import feasible_source, load_feasible_space
 from handtrack.tracker import Tracker
@@ -55,7 +59,13 @@ def main() -> None:
     model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))
     frames = [cv2.imread(str(p)) for p in sorted((seq / "frames").iterdir())]
     feasible = load_feasible_space(config, seed=0)
-    tracker = make_tracker(model, camera, config, feasible, seed=a.seed)  # config.ensemble
+    # An ensemble's members one after another, so that each stage's timer sees one
+    # member at a time; `handtrack track` steps them side by side (ensemble.py).
+    tracker = (
+        EnsembleTracker(model, camera, config, feasible, seed=a.seed, concurrent=False)
+        if config.ensemble > 1
+        else Tracker(model, camera, config, feasible, seed=a.seed)
+    )
 
     seconds = collections.defaultdict(float)
     cpu = collections.defaultdict(float)  # process CPU time, all threads

@@ -1,8 +1,10 @@
 """TrackerConfig.ensemble: independent trackers reported by their medoid."""
 
 import json
+import os
 import subprocess
 import sys
+import threading
 
 import cv2
 import handtrack as ht
@@ -14,6 +16,7 @@ from handtrack.ensemble import (
     EnsembleTracker,
     make_tracker,
     medoid,
+    member_threads,
 )
 from handtrack.io import read_json
 from handtrack.pipeline import track
@@ -96,6 +99,17 @@ def test_members_track_as_single_trackers_and_the_medoid_is_reported(scene, feas
         Tracker(model, camera, TrackerConfig(**LIGHT), feasible, seed=7 + MEMBER_SEED_STRIDE * i)
         for i in range(n)
     ]
+    # The members step side by side on member_threads' share of the cores; the
+    # single trackers search on every core: threads change no result.
+    assert {m.config.threads for m in ensemble.members} == {member_threads(0, n)}
+    stepped_in = []  # the threads member 0 stepped in
+    first_step = ensemble.members[0].step
+
+    def step_and_note(frame):
+        stepped_in.append(threading.current_thread())
+        return first_step(frame)
+
+    ensemble.members[0].step = step_and_note
     ensemble.initialise(frames[0], state0)
     for t in single:
         t.initialise(frames[0], state0)
@@ -115,6 +129,29 @@ def test_members_track_as_single_trackers_and_the_medoid_is_reported(scene, feas
         if n == 2:  # two always tie: the likelier is reported
             assert est.log_likelihood == max(a.log_likelihood for a in alone)
     assert isinstance(make_tracker(model, camera, TrackerConfig(**LIGHT), feasible), Tracker)
+    assert stepped_in and threading.main_thread() not in stepped_in
+
+
+def test_member_threads_share_the_cores():
+    assert member_threads(8, 2) == 4 and member_threads(8, 3) == 2
+    assert member_threads(3, 2) == 1 and member_threads(1, 3) == 1
+    cores = len(os.sched_getaffinity(0))
+    assert member_threads(0, 2) == max(1, cores // 2)
+
+
+def test_members_in_turn_track_as_members_side_by_side(scene, feasible):
+    camera, model, frames, state0 = scene
+    config = TrackerConfig(**LIGHT, ensemble=2)
+    pair = [
+        EnsembleTracker(model, camera, config, feasible, 3, concurrent=c) for c in (True, False)
+    ]
+    assert pair[1].members[0].config.threads == config.threads  # in turn: every core
+    for e in pair:
+        e.initialise(frames[0], state0)
+    for frame in frames[1:3]:
+        a, b = (e.step(frame) for e in pair)
+        np.testing.assert_array_equal(a.state, b.state)
+        assert (a.ensemble_member, a.nfev) == (b.ensemble_member, b.nfev)
 
 
 def test_track_writes_the_ensemble_fields(sequence, tmp_path, feasible):
