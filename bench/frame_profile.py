@@ -15,8 +15,9 @@ counts as busy; run with OMP_WAIT_POLICY=passive to see the idle share (it hardl
 changes the speed here).
 
 An ensemble configuration (``"ensemble": N``) has every member timed, one member after
-another, so its frames/s here are those of members in turn; `handtrack track` and
-bench/paper_table.py step them side by side (handtrack/ensemble.py).
+another, so that each stage's timer sees one member at a time; the same frames are then
+tracked again with the members side by side, as `handtrack track` steps them, for
+`fps_side_by_side` (the estimates must be the same).
 
 The last line is one JSON object: `fps`, `ms_per_frame`, `mean_px` (2-D keypoint
 error against the ground truth), `cores_busy`, and per stage `{stage}_ms`,
@@ -96,17 +97,23 @@ def main() -> None:
 
     for member in getattr(tracker, "members", [tracker]):  # an ensemble's, or the one
         add_timers(member)
-    tracker.initialise(frames[0], np.asarray(gt["frames"][0]["state"], dtype=float))
-    seconds.clear()  # frame 0's observation belongs to the initialisation
-    cpu.clear()
-    errors = []
-    t0, c0 = time.perf_counter(), time.process_time()
-    for i, frame in enumerate(frames[1:], start=1):
-        est = tracker.step(frame)
-        truth = np.asarray(gt["frames"][i]["keypoints_2d_px"])
-        errors.append(np.linalg.norm(camera.project(model.keypoints(est.state)) - truth, axis=1))
-    total = time.perf_counter() - t0
-    total_cpu = time.process_time() - c0
+    state0 = np.asarray(gt["frames"][0]["state"], dtype=float)
+
+    def track_all(tracker):
+        """(estimated states, wall s, CPU s) of frames 1.. after initialising on frame 0."""
+        tracker.initialise(frames[0], state0)
+        seconds.clear()  # frame 0's observation belongs to the initialisation
+        cpu.clear()
+        t0, c0 = time.perf_counter(), time.process_time()
+        states = np.array([tracker.step(frame).state for frame in frames[1:]])
+        return states, time.perf_counter() - t0, time.process_time() - c0
+
+    states, total, total_cpu = track_all(tracker)
+    truth = np.array([f["keypoints_2d_px"] for f in gt["frames"][1 : len(frames)]])
+    errors = [
+        np.linalg.norm(camera.project(model.keypoints(x)) - t, axis=1)
+        for x, t in zip(states, truth)
+    ]
     n = len(frames) - 1
     # Which Psi: a run from an install away from the checkout finds no recordings and
     # searches the synthetic set, another workload (BENCHMARKS.md, Tracker, session 30).
@@ -151,6 +158,21 @@ def main() -> None:
         f"{'frame':<14} {1000 * total / n:9.1f} {'':>6} {'':>12} {'':>8} {total_cpu / total:10.2f}"
     )
     figures["other_ms"] = 1000 * other / n
+    if config.ensemble > 1:
+        # The same frames again with the members side by side, as `handtrack track`
+        # steps them: the same estimates, another frame rate.
+        side, side_total, side_cpu = track_all(
+            EnsembleTracker(model, camera, config, feasible, seed=a.seed)
+        )
+        if not np.array_equal(side, states):
+            raise SystemExit("members side by side tracked differently from members in turn")
+        print(
+            f"members side by side: {n / side_total:.2f} frames/s ({total / side_total:.2f}x "
+            f"in turn), cores busy {side_cpu / side_total:.2f}; the same estimates"
+        )
+        figures.update(
+            fps_side_by_side=n / side_total, cores_busy_side_by_side=side_cpu / side_total
+        )
     print(json.dumps(figures))
 
 

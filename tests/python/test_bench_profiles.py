@@ -50,6 +50,10 @@ def test_frame_profile_accounts_for_the_frame(tmp_path):
         assert 1.5 < g[f"{stage}_evals"] / f[f"{stage}_evals"] < 2.5, (stage, f, g)
     total = sum(g[f"{s}_ms"] for s in stages) + g["other_ms"]
     assert g["other_ms"] >= 0 and abs(total - g["ms_per_frame"]) < 1e-6 * g["ms_per_frame"]
+    # ... and then tracked side by side (the script refuses to go on if the estimates
+    # differ); the single tracker has no such pass.
+    assert g["fps_side_by_side"] > 0 and 0 < g["cores_busy_side_by_side"] <= os.cpu_count() + 0.25
+    assert "fps_side_by_side" not in f
 
 
 def test_likelihood_bias_sees_the_inset_move_the_depth_optimum(tmp_path):
