@@ -35,7 +35,7 @@ def add_parser(subparsers) -> None:
         "--ensemble",
         type=int,
         metavar="N",
-        help="track with N independent trackers and report their medoid (N times the "
+        help="track with N independent trackers and report the likeliest (N times the "
         'time; overrides the configuration\'s "ensemble")',
     )
     p.add_argument("--max-frames", type=int, help="stop after this many frames")

@@ -198,8 +198,8 @@ class TrackerConfig:
     # command); Tracker.step returns the unsmoothed estimate.
     smooth_output: bool = True
     # Beyond the paper, off (1): N independent trackers (seeds seed + 1000 i) and, per
-    # frame, the estimate of their medoid in 2-D keypoints (handtrack.ensemble). N times
-    # the evaluations; a member that loses the hand is outvoted by the others.
+    # frame, the estimate of the likeliest (handtrack.ensemble). N times the evaluations,
+    # stepped side by side on the cores.
     ensemble: int = 1
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
     # visible ones, "constant" = what a random sample scores on this frame, or "drop" as

@@ -1,16 +1,20 @@
-"""Several independent trackers of one video, reported by their medoid (beyond the paper).
+"""Several independent trackers of one video, reported by the likeliest (beyond the paper).
 
 A track of the paper's tracker is chaotic: the same frames tracked with other random
 draws lose the hand in other places (BENCHMARKS.md, Tracker, session 29). So
 ``TrackerConfig.ensemble`` = N runs N trackers side by side, member i with seed
 ``seed + 1000 i``, each with its own particles, and reports on every frame the
-estimate of the member whose 2-D keypoints lie nearest the others' (the medoid:
-the least summed mean keypoint distance; of two members, the one of higher
-likelihood). A member that has lost the hand is
-outvoted while the others agree. The members never see each other's estimates, so
-member i tracks exactly as a single tracker with its seed would. (Handing the
-medoid's particles to members far from it was measured and dropped: BENCHMARKS.md,
-Tracker, session 31.) N times the evaluations of one tracker.
+estimate of the member with the highest log-likelihood (each under its own
+observation). The members never see each other's estimates, so member i tracks
+exactly as a single tracker with its seed would. N times the evaluations of one
+tracker.
+
+Measured against other rules (BENCHMARKS.md, Tracker, sessions 31-32): the medoid in
+2-D keypoints (the member nearest the others, so that one that has lost the hand is
+outvoted) was worse than the likeliest of the same three members in both
+configurations tried (paper_one_pass: 3.25 against 3.11 px on seeds 10-19); the best
+silhouette score, or every estimate scored again on one shared observation, were no
+better; handing the medoid's particles to members far from it was luck.
 
 The members step side by side, one Python thread each. On its own a member keeps a
 2-core machine only ~80 % busy (its Python bookkeeping runs on one core, and its
@@ -41,20 +45,17 @@ def keypoint_distances(keypoints_px: np.ndarray) -> np.ndarray:
     return np.linalg.norm(kp[:, None] - kp[None, :], axis=-1).mean(axis=-1)
 
 
-def medoid(keypoints_px: np.ndarray, scores=None) -> tuple[int, float]:
-    """(N, K, 2) keypoints of N estimates -> (index of the medoid, its mean distance
-    to the others in px). Ties go to the highest of ``scores`` (N,) where given, then
-    to the lowest index; one estimate is its own medoid at distance 0. Two estimates
-    always tie, so with two members the better-scoring one is reported."""
-    totals = keypoint_distances(keypoints_px).sum(axis=1)
-    n = len(totals)
-    if scores is None:
-        scores = np.zeros(n)
+def likeliest(keypoints_px: np.ndarray, scores) -> tuple[int, float]:
+    """(N, K, 2) keypoints of N estimates and their (N,) scores -> (index of the highest
+    score, the lowest index among equals; that estimate's mean keypoint distance to the
+    others in px, 0 for a single estimate)."""
+    distances = keypoint_distances(keypoints_px)
+    n = len(distances)
     scores = np.asarray(scores, dtype=float)
     if scores.shape != (n,) or np.isnan(scores).any():
         raise ValueError(f"scores: expected ({n},) numbers without NaN, got {scores}")
-    best = int(np.lexsort((np.arange(n), -scores, totals))[0])
-    return best, float(totals[best] / max(n - 1, 1))
+    best = int(np.argmax(scores))
+    return best, float(distances[best].sum() / max(n - 1, 1))
 
 
 def member_threads(threads: int, members: int) -> int:
@@ -71,8 +72,8 @@ def member_threads(threads: int, members: int) -> int:
 
 class EnsembleTracker:
     """N :class:`Tracker` members with seeds ``seed + 1000 i``; ``step`` returns the
-    medoid member's estimate, with ``nfev`` summed over the members and
-    ``ensemble_spread_px`` (the medoid's mean keypoint distance to the others) set.
+    likeliest member's estimate, with ``nfev`` summed over the members and
+    ``ensemble_spread_px`` (its mean keypoint distance to the others) set.
     ``concurrent``: the members step in threads of their own (the default), else one
     after another (same results; bench/frame_profile.py times stages that way)."""
 
@@ -104,7 +105,7 @@ class EnsembleTracker:
         keypoints = np.stack(
             [self.camera.project(self.model.keypoints(e.state)) for e in estimates]
         )
-        pick, spread = medoid(keypoints, [e.log_likelihood for e in estimates])
+        pick, spread = likeliest(keypoints, [e.log_likelihood for e in estimates])
         return replace(
             estimates[pick],
             nfev=sum(e.nfev for e in estimates),

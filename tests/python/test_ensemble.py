@@ -1,4 +1,4 @@
-"""TrackerConfig.ensemble: independent trackers reported by their medoid."""
+"""TrackerConfig.ensemble: independent trackers, the likeliest reported."""
 
 import json
 import os
@@ -14,8 +14,8 @@ from handtrack.config import TrackerConfig
 from handtrack.ensemble import (
     MEMBER_SEED_STRIDE,
     EnsembleTracker,
+    likeliest,
     make_tracker,
-    medoid,
     member_threads,
 )
 from handtrack.io import read_json
@@ -33,50 +33,45 @@ LIGHT = dict(
 )
 
 
-def medoid_by_loops(kp, scores=None):
-    """The medoid by its definition, one pair at a time."""
+def likeliest_by_loops(kp, scores):
+    """The likeliest estimate and its mean keypoint distance to the others, one pair at
+    a time."""
     n = len(kp)
-    scores = [0.0] * n if scores is None else scores
-    totals = [
-        sum(np.mean(np.hypot(*(kp[i] - kp[j]).T)) for j in range(n) if j != i) for i in range(n)
-    ]
-    best = min(range(n), key=lambda i: (totals[i], -scores[i], i))
-    return best, totals[best] / max(n - 1, 1)
+    best = max(range(n), key=lambda i: (scores[i], -i))
+    others = [np.mean(np.hypot(*(kp[best] - kp[j]).T)) for j in range(n) if j != best]
+    return best, sum(others) / max(n - 1, 1)
 
 
-def test_medoid_against_its_definition():
+def test_likeliest_against_its_definition():
     rng = np.random.default_rng(0)
     for n in (1, 2, 3, 5):
         for _ in range(20):
             kp = rng.normal(0, 5, (n, 21, 2)) + rng.normal(0, 50, (1, 21, 2))
             kp[rng.integers(n)] += rng.normal(0, 40, (21, 2))  # one member far off
             scores = rng.normal(0, 1, n)
-            got, spread = medoid(kp, scores)
-            want, want_spread = medoid_by_loops(kp, scores)
+            got, spread = likeliest(kp, scores)
+            want, want_spread = likeliest_by_loops(kp, scores)
             assert got == want
             assert spread == pytest.approx(want_spread, rel=1e-12)
-    # An outvoted member: two agree, one is 30 px off.
+    # The likeliest wins even when it is far from two that agree; ties go to the
+    # lowest index; a single estimate is at distance 0 from the others.
     base = rng.normal(100, 20, (21, 2))
     kp = np.stack([base + 30, base, base - 0.5])
-    assert medoid(kp)[0] == 1
-    # Ties go to the higher score, then the lowest index; two estimates always tie.
-    assert medoid(np.stack([base, base]))[0] == 0
+    assert likeliest(kp, [1.0, 0.0, 0.0])[0] == 0
+    assert likeliest(kp, [0.0, 2.0, 2.0])[0] == 1
     right = base + [9.0, 0.0]
-    assert medoid(np.stack([base, right]), scores=[-5.0, -2.0]) == (1, pytest.approx(9.0))
-    assert medoid(np.stack([base, right]), scores=[-2.0, -5.0])[0] == 0
-    assert medoid(kp, scores=[0.0, -1.0, 5.0])[0] == 1  # no tie: the score is not asked
-    # A single estimate is its own medoid.
-    assert medoid(base[None]) == (0, 0.0)
+    assert likeliest(np.stack([base, right]), [-5.0, -2.0]) == (1, pytest.approx(9.0))
+    assert likeliest(base[None], [3.0]) == (0, 0.0)
     with pytest.raises(ValueError, match="scores"):
-        medoid(kp, scores=[0.0, 1.0])
+        likeliest(kp, [0.0, 1.0])
     with pytest.raises(ValueError, match="scores"):
-        medoid(kp, scores=[0.0, np.nan, 1.0])
+        likeliest(kp, [0.0, np.nan, 1.0])
 
 
 @pytest.mark.parametrize("shape", [(0, 21, 2), (3, 21), (3, 21, 3)])
-def test_medoid_bad_shapes(shape):
+def test_likeliest_bad_shapes(shape):
     with pytest.raises(ValueError, match="keypoints_px"):
-        medoid(np.zeros(shape))
+        likeliest(np.zeros(shape), np.zeros(shape[0]))
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +85,7 @@ def scene(sequence):
 
 
 @pytest.mark.parametrize("n", [2, 3])
-def test_members_track_as_single_trackers_and_the_medoid_is_reported(scene, feasible, n):
+def test_members_track_as_single_trackers_and_the_likeliest_is_reported(scene, feasible, n):
     camera, model, frames, state0 = scene
     config = TrackerConfig(**LIGHT, ensemble=n)
     ensemble = make_tracker(model, camera, config, feasible, seed=7)
@@ -121,13 +116,12 @@ def test_members_track_as_single_trackers_and_the_medoid_is_reported(scene, feas
         for member, a in zip(ensemble.members, alone):
             np.testing.assert_array_equal(member.history[-1], a.state)
         kp = np.stack([camera.project(model.keypoints(a.state)) for a in alone])
-        pick, spread = medoid_by_loops(kp, [a.log_likelihood for a in alone])
+        pick, spread = likeliest_by_loops(kp, [a.log_likelihood for a in alone])
         assert est.ensemble_member == pick
         np.testing.assert_array_equal(est.state, alone[pick].state)
         assert est.nfev == sum(a.nfev for a in alone)
         assert est.ensemble_spread_px == pytest.approx(spread, rel=1e-12)
-        if n == 2:  # two always tie: the likelier is reported
-            assert est.log_likelihood == max(a.log_likelihood for a in alone)
+        assert est.log_likelihood == max(a.log_likelihood for a in alone)
     assert isinstance(make_tracker(model, camera, TrackerConfig(**LIGHT), feasible), Tracker)
     assert stepped_in and threading.main_thread() not in stepped_in
 
