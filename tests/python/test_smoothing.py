@@ -11,7 +11,7 @@ from handtrack.results import read_result
 from handtrack.smoothing import OutputSmoother, smooth_state
 from handtrack.tracker import Tracker
 from scipy.spatial.transform import Rotation
-from test_tracker import feasible, run_track, sequence  # noqa: F401 (fixtures)
+from test_tracker import run_track
 
 
 def _random_states(rng, n, base_rotvec):
