@@ -36,7 +36,7 @@ import cv2
 import handtrack as ht
 import numpy as np
 from handtrack.config import TrackerConfig
-from handtrack.ensemble import EnsembleTracker
+from handtrack.ensemble import make_tracker
 from handtrack.io import read_json
 from handtrack.pipeline import feasible_source, load_feasible_space
 from handtrack.tracker import Tracker
@@ -62,11 +62,7 @@ def main() -> None:
     feasible = load_feasible_space(config, seed=0)
     # An ensemble's members one after another, so that each stage's timer sees one
     # member at a time; `handtrack track` steps them side by side (ensemble.py).
-    tracker = (
-        EnsembleTracker(model, camera, config, feasible, seed=a.seed, concurrent=False)
-        if config.ensemble > 1
-        else Tracker(model, camera, config, feasible, seed=a.seed)
-    )
+    tracker = make_tracker(model, camera, config, feasible, seed=a.seed, concurrent=False)
 
     seconds = collections.defaultdict(float)
     cpu = collections.defaultdict(float)  # process CPU time, all threads
@@ -162,7 +158,7 @@ def main() -> None:
         # The same frames again with the members side by side, as `handtrack track`
         # steps them: the same estimates, another frame rate.
         side, side_total, side_cpu = track_all(
-            EnsembleTracker(model, camera, config, feasible, seed=a.seed)
+            make_tracker(model, camera, config, feasible, seed=a.seed)
         )
         if not np.array_equal(side, states):
             raise SystemExit("members side by side tracked differently from members in turn")

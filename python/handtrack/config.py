@@ -627,10 +627,10 @@ def config_path(spec) -> Path:
     return path
 
 
-# Fields that hold a dict of another config's fields: a file's entries go over its
-# base's one by one, so {"base": "fast", "likelihood": {"num_samples": 100}} keeps fast's
-# edge inset and edge table.
-_DICT_FIELDS = ("likelihood", "clutter_likelihood", "polish_likelihood", "cues")
+# Fields that hold a dict of another config's fields (likelihood, cues, ...): a file's
+# entries go over its base's one by one, so {"base": "fast", "likelihood":
+# {"sigma_e_px": 3.0}} keeps fast's edge inset and edge table.
+_DICT_FIELDS = tuple(f.name for f in dataclasses.fields(TrackerConfig) if f.type == "dict")
 
 
 def read_config_dict(path, _chain: tuple = ()) -> dict:
@@ -648,7 +648,7 @@ def read_config_dict(path, _chain: tuple = ()) -> dict:
     base = d.pop("base")
     if not isinstance(base, str) or not base:
         raise ValueError(f"{path}: base must be a configuration's name or a file's path")
-    base_path = CONFIG_DIR / f"{base}.json" if base in shipped_configs() else path.parent / base
+    base_path = config_path(base) if base in shipped_configs() else path.parent / base
     chain = (*_chain, path.resolve())
     if base_path.resolve() in chain:
         raise ValueError(f"{path}: base {base!r} leads back to {base_path} (a loop)")

@@ -65,8 +65,8 @@ def member_threads(threads: int, members: int) -> int:
     but only 1.09x side by side on two each: four busy threads on two cores get in
     each other's way (BENCHMARKS.md, Tracker, session 32)."""
     if threads <= 0:
-        threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 0
-        threads = threads or os.cpu_count() or 1
+        linux = hasattr(os, "sched_getaffinity")
+        threads = len(os.sched_getaffinity(0)) if linux else (os.cpu_count() or 1)
     return max(1, threads // members)
 
 
@@ -114,8 +114,9 @@ class EnsembleTracker:
         )
 
 
-def make_tracker(model, camera, config, feasible, seed: int = 0):
-    """A :class:`Tracker`, or an :class:`EnsembleTracker` where ``config.ensemble`` > 1."""
+def make_tracker(model, camera, config, feasible, seed: int = 0, concurrent: bool = True):
+    """A :class:`Tracker`, or an :class:`EnsembleTracker` where ``config.ensemble`` > 1
+    (its members side by side unless ``concurrent`` is False)."""
     if config.ensemble > 1:
-        return EnsembleTracker(model, camera, config, feasible, seed=seed)
+        return EnsembleTracker(model, camera, config, feasible, seed=seed, concurrent=concurrent)
     return Tracker(model, camera, config, feasible, seed=seed)
