@@ -40,7 +40,7 @@ from handtrack.ensemble import make_tracker
 from handtrack.io import read_json
 from handtrack.pipeline import feasible_source, load_feasible_space
 from handtrack.tracker import Tracker
-from paper_table import rendered_sequence  # this script's folder is on sys.path
+from paper_table import finger_motion, rendered_sequence  # this script's folder is on sys.path
 
 STAGE = {6: "global", 20: "fingers", 26: "refine", 4: "polish_digit"}
 
@@ -54,7 +54,11 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
     a = ap.parse_args()
     config = TrackerConfig.load(a.config)
-    seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
+    # Rendered from the configuration's glove recordings, as paper_table.py renders
+    # them: a copy of bench/ outside the checkout would otherwise find none.
+    seq = rendered_sequence(
+        a.out, a.sequence, a.frames, a.seed, finger_motion(data_dir=config.glove_data)
+    )
     gt = read_json(seq / "gt.json")
     camera = ht.Camera.from_json(seq / "camera.json")
     model = ht.HandModel(ht.HandShape(float(gt["hand_length_mm"])))

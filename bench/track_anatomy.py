@@ -42,7 +42,7 @@ from handtrack.frames import FrameSource
 from handtrack.io import read_init, read_json
 from handtrack.pipeline import initial_fit, load_feasible_space
 from handtrack.tracker import Tracker
-from paper_table import rendered_sequence  # this script's folder is on sys.path
+from paper_table import finger_motion, rendered_sequence  # this script's folder is on sys.path
 from scipy.spatial.transform import Rotation
 
 
@@ -55,7 +55,11 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("bench/out/paper_table"))
     a = ap.parse_args()
     config = TrackerConfig.load(a.config)
-    seq = rendered_sequence(a.out, a.sequence, a.frames, a.seed)
+    # Rendered from the configuration's glove recordings, as paper_table.py renders
+    # them: a copy of bench/ outside the checkout would otherwise find none.
+    seq = rendered_sequence(
+        a.out, a.sequence, a.frames, a.seed, finger_motion(data_dir=config.glove_data)
+    )
     camera = ht.Camera.from_json(seq / "camera.json")
     fit = initial_fit(read_init(seq / "init.json"), camera)
     gt = read_json(seq / "gt.json")["frames"]
