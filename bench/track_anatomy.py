@@ -15,6 +15,9 @@ fit of init.json, same seed, so the same track) and logs per frame:
   missed a better state; < 0 that the likelihood prefers the estimate. Two
   large negative hybrids beside a positive `truth` mean a joint mode: wrong
   rotation and wrong fingers that neither alternating stage can leave alone;
+- the truth's edge term and silhouette term minus the estimate's (`edge`, `sil`,
+  each times its weight): which term prefers the estimate where `truth` < 0
+  (the rest of `truth` is the credit of the samples hidden in one but not the other);
 - the rotation error about the camera's x, y and z axes (deg).
 
     python bench/track_anatomy.py [--config configs/paper_one_pass.json]
@@ -24,7 +27,8 @@ The last line is one JSON object: `frames`, `mean_px`, `wide_wins`,
 `truth_better_pct` (frames where the truth scores higher than the estimate),
 `joint_mode_pct` (the truth higher while both hybrids score lower than the
 estimate), the medians `truth_minus_estimate`, `true_g_minus_estimate`,
-`true_theta_minus_estimate`, and `rot_err_rms_deg` / `rot_err_mean_deg`
+`true_theta_minus_estimate`, `truth_edge_minus_estimate`,
+`truth_silhouette_minus_estimate`, and `rot_err_rms_deg` / `rot_err_mean_deg`
 (x, y, z in the camera frame).
 """
 
@@ -81,7 +85,7 @@ def main() -> None:
     rows = []
     print(
         f"{'frame':>5} {'px':>6} {'wide':>4} {'estimate':>9} {'truth':>7} {'true_g':>7} "
-        f"{'true_theta':>10}   rotation error x / y / z deg"
+        f"{'true_theta':>10} {'edge':>7} {'sil':>7}   rotation error x / y / z deg"
     )
     with FrameSource(seq / "frames") as frames:
         for i, frame in frames:
@@ -106,11 +110,24 @@ def main() -> None:
             err = Rotation.from_rotvec(est.state[:3]) * Rotation.from_rotvec(truth[:3]).inv()
             rot = np.degrees(err.as_rotvec())
             wide = bool(int(np.argmax(seen["finger_ll"])) >= local)
-            rows.append((px, wide, *(ll[1:] - ll[0]), *rot))
+            weights = (  # the search's likelihood on this track
+                config.clutter_likelihood_config()
+                if tracker.clutter_active
+                else config.likelihood_config()
+            )
+            terms = [tracker.evaluator.parts(seen["obs"], x) for x in (search, truth)]
+            edge_d, sil_d = (
+                w * (getattr(terms[1], t) - getattr(terms[0], t))
+                for w, t in (
+                    (weights.edge_weight, "edge_log"),
+                    (weights.silhouette_weight, "silhouette_log"),
+                )
+            )
+            rows.append((px, wide, *(ll[1:] - ll[0]), *rot, edge_d, sil_d))
             print(
                 f"{i:5d} {px:6.2f} {'W' if wide else '':>4} {ll[0]:9.1f} {ll[1] - ll[0]:+7.1f} "
-                f"{ll[2] - ll[0]:+7.1f} {ll[3] - ll[0]:+10.1f}   {rot[0]:+6.1f} {rot[1]:+6.1f} "
-                f"{rot[2]:+6.1f}",
+                f"{ll[2] - ll[0]:+7.1f} {ll[3] - ll[0]:+10.1f} {edge_d:+7.1f} {sil_d:+7.1f}   "
+                f"{rot[0]:+6.1f} {rot[1]:+6.1f} {rot[2]:+6.1f}",
                 flush=True,
             )
     r = np.array(rows, dtype=float)
@@ -124,6 +141,8 @@ def main() -> None:
         "truth_minus_estimate": float(np.median(truth_d)),
         "true_g_minus_estimate": float(np.median(g_d)),
         "true_theta_minus_estimate": float(np.median(theta_d)),
+        "truth_edge_minus_estimate": float(np.median(r[:, 8])),
+        "truth_silhouette_minus_estimate": float(np.median(r[:, 9])),
         "rot_err_rms_deg": [float(v) for v in np.sqrt((r[:, 5:8] ** 2).mean(axis=0))],
         "rot_err_mean_deg": [float(v) for v in r[:, 5:8].mean(axis=0)],
     }

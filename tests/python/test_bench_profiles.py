@@ -81,7 +81,15 @@ def test_track_anatomy_compares_the_estimate_with_the_truth(tmp_path):
     assert 0 <= f["wide_wins"] <= 6 and 0 <= f["joint_mode_pct"] <= f["truth_better_pct"] <= 100
     # Near the truth, replacing half of the estimate by the truth's changes its score by
     # a bounded amount, and the rotation error is a few degrees.
-    assert all(abs(f[k]) < 300 for k in ("true_g_minus_estimate", "true_theta_minus_estimate"))
+    assert all(
+        abs(f[k]) < 300
+        for k in (
+            "true_g_minus_estimate",
+            "true_theta_minus_estimate",
+            "truth_edge_minus_estimate",
+            "truth_silhouette_minus_estimate",
+        )
+    )
     assert len(f["rot_err_rms_deg"]) == 3 and max(f["rot_err_rms_deg"]) < 15, f
 
 
