@@ -76,7 +76,9 @@ class TrackerConfig:
     # curl moves the truth ~13 deg (20-D) a frame on the paper sequence and the track
     # falls behind; these simplices look where the fingers are going. Measured and off
     # everywhere: 5 of paper_one_pass.json's 30 gave 3.39 px / 1.2 % lost against
-    # 3.31 / 0.9 over 25 tracks (BENCHMARKS.md, session 17).
+    # 3.31 / 0.9 over 25 tracks (BENCHMARKS.md, session 17); 2 of fast.json's 10, 50
+    # tracks with two sets of random draws: 3.32 and 3.49 px against fast's 3.43-3.46,
+    # luck (BENCHMARKS.md, Tracker, session 33).
     finger_predicted_simplices: int = 0
     # Beyond the paper: the finger_tilt_simplices local simplices just before the
     # predicted ones start from their global pose turned out of the image plane (about
@@ -87,7 +89,8 @@ class TrackerConfig:
     # everywhere: 5 of paper_one_pass.json's 30 at 12 deg gave 3.63 px / 3.1 % lost
     # against 3.69 / 3.2 on the 50 held-out tracks and 3.30 / 1.4 against 3.39 / 1.7 on
     # seeds 0-4, within the noise; palm_rotation gained, fast_fingers lost
-    # (BENCHMARKS.md, session 23).
+    # (BENCHMARKS.md, session 23). 2 of fast.json's 10: 3.32 px against 3.43-3.46 over
+    # 50 tracks, better in 27, and with 2 predicted ones too 3.44 (session 33): luck.
     finger_tilt_simplices: int = 0
     finger_tilt_deg: float = 12.0
     finger_step_scale: float = 1.0  # "principal": simplex steps in local standard deviations
@@ -203,7 +206,9 @@ class TrackerConfig:
     ensemble: int = 1
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
     # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
-    # in the paper (which favours poses that show more outline).
+    # in the paper (which favours poses that show more outline). "constant" in
+    # fast.json: 4.20 px / 7.7 % lost against 3.43 / 3.1 over 50 tracks, the 3-D error
+    # 27.5 mm against 17.6 (BENCHMARKS.md, Tracker, session 33).
     hidden_samples: str = "mean"
     # Temporal prior around each search's start (beyond the paper); 0 turns a group off.
     prior_rot_deg: float = 0.0
@@ -238,9 +243,10 @@ class TrackerConfig:
     foreground: str = "skin"
     background_threshold: float = 30.0
     background_margin_px: int = 10
-    foreground_roi_margin_px: float = (
-        30.0  # foreground kept this close to the last estimate (0: all)
-    )
+    # Foreground kept this close to the last estimate's box (0: all of the frame). 12 in
+    # fast.json: 3.54 px against 3.43 over 50 tracks, better in 20 (BENCHMARKS.md,
+    # Tracker, session 33).
+    foreground_roi_margin_px: float = 30.0
     # What the relative silhouette term divides the XOR area by: "foreground" = the
     # frame's foreground area |F| (the default); "estimate" = the last estimate's model
     # area, which skin-coloured clutter in F does not inflate (beyond the paper). Measured
