@@ -91,6 +91,11 @@ def main() -> None:
         for i, frame in frames:
             if i == 0:
                 tracker.initialise(frame, fit.state)
+                weights = (  # the search's likelihood, fixed on frame 0 for the track
+                    config.clutter_likelihood_config()
+                    if tracker.clutter_active
+                    else config.likelihood_config()
+                )
             est = tracker.step(frame)
             search = tracker.history[-1]  # the search's estimate, before polish / smoothing
             truth = np.clip(np.asarray(gt[i]["state"]), ht.DOF_LOWER, ht.DOF_UPPER)
@@ -110,19 +115,9 @@ def main() -> None:
             err = Rotation.from_rotvec(est.state[:3]) * Rotation.from_rotvec(truth[:3]).inv()
             rot = np.degrees(err.as_rotvec())
             wide = bool(int(np.argmax(seen["finger_ll"])) >= local)
-            weights = (  # the search's likelihood on this track
-                config.clutter_likelihood_config()
-                if tracker.clutter_active
-                else config.likelihood_config()
-            )
-            terms = [tracker.evaluator.parts(seen["obs"], x) for x in (search, truth)]
-            edge_d, sil_d = (
-                w * (getattr(terms[1], t) - getattr(terms[0], t))
-                for w, t in (
-                    (weights.edge_weight, "edge_log"),
-                    (weights.silhouette_weight, "silhouette_log"),
-                )
-            )
+            mine, true = (tracker.evaluator.parts(seen["obs"], x) for x in (search, truth))
+            edge_d = weights.edge_weight * (true.edge_log - mine.edge_log)
+            sil_d = weights.silhouette_weight * (true.silhouette_log - mine.silhouette_log)
             rows.append((px, wide, *(ll[1:] - ll[0]), *rot, edge_d, sil_d))
             print(
                 f"{i:5d} {px:6.2f} {'W' if wide else '':>4} {ll[0]:9.1f} {ll[1] - ll[0]:+7.1f} "

@@ -227,6 +227,13 @@ def test_config_from_file_errors(tmp_path, text, needle):
         TrackerConfig.from_file(p)
 
 
+def test_config_from_file_reads_a_valid_file(tmp_path):
+    # The twin of the table above, dropped with it in session 32: a valid file loads.
+    p = tmp_path / "cfg.json"
+    p.write_text('{"method": "mcnm", "finger_simplices": 7}')
+    assert TrackerConfig.from_file(p).finger_simplices == 7
+
+
 def test_config_base_is_the_starting_point_of_a_file(tmp_path):
     """A file's fields go over its "base" (a shipped name, or a path relative to
     the file, chained); dict-valued fields merge entry by entry, so a file that changes
