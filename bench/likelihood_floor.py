@@ -42,7 +42,6 @@ from pathlib import Path
 import cv2
 import handtrack as ht
 import numpy as np
-from handtrack import _core
 from handtrack.config import dof_scales
 from handtrack.io import read_json
 from handtrack.tracker import ALL, Tracker
@@ -74,10 +73,8 @@ def keypoint_px(model, camera, state: np.ndarray, truth_px: np.ndarray) -> float
 
 def log_likelihood(tracker: Tracker, obs, state: np.ndarray) -> float:
     """The tracker's weight of a state, as its searches score it (no prior)."""
-    c = tracker.config
-    return float(
-        _core.tracking_log_likelihood(tracker.evaluator, obs, state[None], c.hidden_samples, 0.0)[0]
-    )
+    hidden_log = tracker._hidden_sample_log(tracker.evaluator, obs, 0)
+    return float(tracker.score(obs, state, hidden_log=hidden_log)[0])
 
 
 def frame_rows(seq: Path, configs: dict, feasible: dict, every: int, seed: int):

@@ -40,7 +40,6 @@ from pathlib import Path
 
 import handtrack as ht
 import numpy as np
-from handtrack import _core
 from handtrack.config import TrackerConfig
 from handtrack.frames import FrameSource
 from handtrack.io import read_init, read_json
@@ -107,9 +106,7 @@ def main() -> None:
                     np.concatenate([search[:6], truth[6:]]),
                 ]
             )
-            ll = _core.tracking_log_likelihood(
-                tracker.evaluator, seen["obs"], states, config.hidden_samples, tracker._hidden_log
-            ).ravel()
+            ll = tracker.score(seen["obs"], states)
             kp = camera.project(fit.model.keypoints(est.state))
             px = float(np.linalg.norm(kp - np.asarray(gt[i]["keypoints_2d_px"]), axis=1).mean())
             err = Rotation.from_rotvec(est.state[:3]) * Rotation.from_rotvec(truth[:3]).inv()

@@ -26,10 +26,12 @@ NelderMeadOptions stage_options(double eps, int max_iter, bool adaptive, int n,
   return o;
 }
 
-ScoreOptions score_options(const std::string& hidden, double hidden_sample_log,
+ScoreOptions score_options(const std::string& hidden, double hidden_sample_log, double hidden_blend,
                            const py::object& prior_sigma) {
   if (!std::isfinite(hidden_sample_log))
     throw py::value_error("hidden_sample_log: expected a finite number");
+  if (!(hidden_blend >= 0 && hidden_blend <= 1))
+    throw py::value_error("hidden_blend: expected a number in [0, 1]");
   ScoreOptions s;
   if (hidden == "drop")
     s.hidden = ScoreOptions::Hidden::kDrop;
@@ -37,9 +39,13 @@ ScoreOptions score_options(const std::string& hidden, double hidden_sample_log,
     s.hidden = ScoreOptions::Hidden::kConstant;
   else if (hidden == "mean")
     s.hidden = ScoreOptions::Hidden::kMean;
+  else if (hidden == "blend")
+    s.hidden = ScoreOptions::Hidden::kBlend;
   else
-    throw py::value_error("hidden: expected 'drop', 'constant' or 'mean', got '" + hidden + "'");
+    throw py::value_error("hidden: expected 'drop', 'constant', 'mean' or 'blend', got '" + hidden +
+                          "'");
   s.hidden_sample_log = hidden_sample_log;
+  s.hidden_blend = hidden_blend;
   if (!prior_sigma.is_none()) {
     auto a = as_rows(prior_sigma, kStateDim, "prior_sigma");
     if (a.shape(0) != 1) throw py::value_error("prior_sigma: expected shape (26,)");
@@ -115,7 +121,8 @@ void bind_tracker(py::module_& m) {
   m.def(
       "tracking_log_likelihood",
       [](const HandEvaluator& e, const Observation& obs, const py::object& states,
-         const std::string& hidden, double hidden_sample_log, int num_threads) {
+         const std::string& hidden, double hidden_sample_log, int num_threads,
+         double hidden_blend) {
         auto arr = as_rows(states, kStateDim, "states");
         require_finite(arr, "states");
         if (obs.width != e.projector().camera().width ||
@@ -123,7 +130,8 @@ void bind_tracker(py::module_& m) {
           throw py::value_error("observation: expected the camera's image size");
         for (py::ssize_t i = 0; i < arr.shape(0); ++i)
           HandModel::check_state(arr.data() + i * kStateDim, "states");
-        const ScoreOptions score = score_options(hidden, hidden_sample_log, py::none());
+        const ScoreOptions score =
+            score_options(hidden, hidden_sample_log, hidden_blend, py::none());
         Eigen::VectorXd out(arr.shape(0));
         const double* x = arr.data();
         const py::ssize_t n = arr.shape(0);
@@ -141,8 +149,8 @@ void bind_tracker(py::module_& m) {
         return out;
       },
       py::arg("evaluator"), py::arg("observation"), py::arg("states"), py::arg("hidden") = "mean",
-      py::arg("hidden_sample_log") = 0.0, py::arg("num_threads") = 0,
-      "states (N, 26) -> log p(z | x) with each hidden sample credited hidden_sample_log");
+      py::arg("hidden_sample_log") = 0.0, py::arg("num_threads") = 0, py::arg("hidden_blend") = 0.5,
+      "states (N, 26) -> log p(z | x), hidden samples credited as run_stage's `hidden` says");
   m.def(
       "run_stage",
       [](const HandEvaluator& e, const Observation& obs, const py::object& fixed_states,
@@ -150,7 +158,7 @@ void bind_tracker(py::module_& m) {
          const FeasibleSpace* feasible, double eps_discrete, double eps_continuous,
          int max_iter_discrete, int max_iter_continuous, bool adaptive, int num_threads,
          const std::string& hidden, double hidden_sample_log, const py::object& prior_sigma,
-         bool stop_at_shrink) {
+         bool stop_at_shrink, double hidden_blend) {
         auto fixed = as_rows(fixed_states, kStateDim, "fixed_states");
         require_finite(fixed, "fixed_states");
         auto s = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(simplices);
@@ -176,7 +184,7 @@ void bind_tracker(py::module_& m) {
                                    stop_at_shrink);
         o.continuous = stage_options(eps_continuous, max_iter_continuous, adaptive, int(n), nullptr,
                                      stop_at_shrink);
-        o.score = score_options(hidden, hidden_sample_log, prior_sigma);
+        o.score = score_options(hidden, hidden_sample_log, hidden_blend, prior_sigma);
         std::vector<StageResult> r;
         {
           py::gil_scoped_release release;
@@ -216,14 +224,15 @@ void bind_tracker(py::module_& m) {
       py::arg("max_iter_discrete") = 100, py::arg("max_iter_continuous") = 200,
       py::arg("adaptive") = true, py::arg("num_threads") = 0, py::arg("hidden") = "mean",
       py::arg("hidden_sample_log") = 0.0, py::arg("prior_sigma") = py::none(),
-      py::arg("stop_at_shrink") = false,
+      py::arg("stop_at_shrink") = false, py::arg("hidden_blend") = 0.5,
       R"doc(One tracker stage: M Nelder-Mead searches on all cores (GIL released).
 
 fixed_states (M, 26): each search's start; entries outside `free` stay fixed.
 simplices (M, n+1, n): initial simplices over the `free` entries.
 two_stage: NM^d (vertices snapped to `feasible`) then NM^c (Eq. 2); else NM^c only.
 hidden: how hidden edge samples score ('drop' as the paper, 'constant' = hidden_sample_log
-each, 'mean' = the mean of the visible ones; see tracker.hpp);
+each, 'mean' = the mean of the visible ones, 'blend' = hidden_blend x that mean +
+(1 - hidden_blend) x hidden_sample_log; see tracker.hpp);
 prior_sigma: None or (26,) temporal prior std around each start (<= 0: none).
 stop_at_shrink: end each search where it would shrink (NelderMeadOptions).
 Returns a dict: state (M, 26) Eq. 4 centroids, best_state, log_likelihood (M,)

@@ -35,6 +35,7 @@ namespace {
 double hidden_credit(const HandEvaluator& evaluator, const ScoreOptions& score,
                      const LikelihoodParts& parts) {
   const int hidden = evaluator.projector().config().num_samples - parts.visible_samples;
+  const double mean = parts.visible_samples > 0 ? parts.edge_log / parts.visible_samples : 0.0;
   double per_sample = 0;
   switch (score.hidden) {
     case ScoreOptions::Hidden::kDrop:
@@ -43,7 +44,10 @@ double hidden_credit(const HandEvaluator& evaluator, const ScoreOptions& score,
       per_sample = score.hidden_sample_log;
       break;
     case ScoreOptions::Hidden::kMean:
-      per_sample = parts.visible_samples > 0 ? parts.edge_log / parts.visible_samples : 0.0;
+      per_sample = mean;
+      break;
+    case ScoreOptions::Hidden::kBlend:
+      per_sample = score.hidden_blend * mean + (1 - score.hidden_blend) * score.hidden_sample_log;
       break;
   }
   return evaluator.likelihood().config().edge_weight * per_sample * hidden;

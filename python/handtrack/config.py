@@ -205,11 +205,20 @@ class TrackerConfig:
     # stepped side by side on the cores.
     ensemble: int = 1
     # How hidden edge samples score (cpp/include/handtrack/tracker.hpp): "mean" of the
-    # visible ones, "constant" = what a random sample scores on this frame, or "drop" as
-    # in the paper (which favours poses that show more outline). "constant" in
-    # fast.json: 4.20 px / 7.7 % lost against 3.43 / 3.1 over 50 tracks, the 3-D error
-    # 27.5 mm against 17.6 (BENCHMARKS.md, Tracker, session 33).
+    # visible ones, "constant" = what a random sample scores on this frame, "blend" =
+    # hidden_blend x the mean + (1 - hidden_blend) x that constant, or "drop" as in the
+    # paper (which favours poses that show more outline). Over 50 tracks (BENCHMARKS.md,
+    # Tracker, sessions 33-34), fast.json with "mean" 3.43-3.46 px, "constant" 4.20,
+    # "blend" 3.17-3.33 (three random draws; hidden_blend 0.25: 3.27, 0.75: 3.41).
+    # "blend" in every shipped configuration but realtime; the default stays "mean"
+    # (the paper's schedule was not tracked with "blend").
     hidden_samples: str = "mean"
+    hidden_blend: float = 0.5  # "blend": the visible mean's weight, in [0, 1]
+    # The policy on a track whose frame 0 fails polish_min_precision (clutter_likelihood
+    # on): "" = hidden_samples. "blend" loses such tracks for good (paper seed 3: 3.5-
+    # 6.6 px with "mean" at four random draws, 37-60 px with "blend"; session 34), so the
+    # shipped configurations keep "mean" there.
+    clutter_hidden_samples: str = ""
     # Temporal prior around each search's start (beyond the paper); 0 turns a group off.
     prior_rot_deg: float = 0.0
     prior_trans_mm: float = 0.0
@@ -337,9 +346,19 @@ class TrackerConfig:
             "'foreground' or 'estimate'",
         )
         check(
-            self.hidden_samples in ("mean", "constant", "drop"),
+            self.hidden_samples in ("mean", "constant", "blend", "drop"),
             "hidden_samples",
-            "'mean', 'constant' or 'drop'",
+            "'mean', 'constant', 'blend' or 'drop'",
+        )
+        check(
+            self.clutter_hidden_samples in ("", "mean", "constant", "blend", "drop"),
+            "clutter_hidden_samples",
+            "'' (as hidden_samples), 'mean', 'constant', 'blend' or 'drop'",
+        )
+        check(
+            number(self.hidden_blend) and 0 <= self.hidden_blend <= 1,
+            "hidden_blend",
+            "a number in [0, 1]",
         )
         for name in ("prior_rot_deg", "prior_trans_mm", "prior_finger_deg"):
             v = getattr(self, name)

@@ -265,6 +265,8 @@ class Tracker:
         self.history: list[np.ndarray] = []
         self._frames_seen = 0
         self._hidden_log = 0.0
+        # The hidden-sample policy in use: clutter_hidden_samples on a clutter-heavy track.
+        self.hidden_samples = config.hidden_samples
         # polish_output: frame 0's foreground precision near the hand, and whether it
         # passed polish_min_precision (set by initialise).
         self.polish_precision = None
@@ -366,6 +368,7 @@ class Tracker:
         c = self.config
         self.clutter_active = False
         self.evaluator = self._plain_evaluator
+        self.hidden_samples = c.hidden_samples
         skin = c.foreground in ("skin", "skin_static")
         if (self.polish_evaluator is not None or c.clutter_likelihood) and skin:
             fg = self.observe(frame).foreground
@@ -378,6 +381,7 @@ class Tracker:
                 self.evaluator = _core.HandEvaluator(
                     self._search_projector, c.clutter_likelihood_config()
                 )
+                self.hidden_samples = c.clutter_hidden_samples or c.hidden_samples
 
     def step(self, frame: np.ndarray) -> FrameEstimate:
         if self.particles is None:
@@ -387,11 +391,7 @@ class Tracker:
 
     def _step(self, frame: np.ndarray) -> FrameEstimate:
         obs = self.observe(frame)
-        self._hidden_log = (
-            _core.clutter_edge_log(self.evaluator, obs, 4096, self._frames_seen)
-            if self.config.hidden_samples == "constant"
-            else 0.0
-        )
+        self._hidden_log = self._hidden_sample_log(self.evaluator, obs, self._frames_seen)
         self._frames_seen += 1
         if self.config.predict_velocity and len(self.history) >= 2:
             self._predict()
@@ -408,11 +408,7 @@ class Tracker:
             est, polish_nfev = self._polish(obs, est)
             nfev += polish_nfev
         parts = self.evaluator.parts(obs, est)
-        ll = float(
-            _core.tracking_log_likelihood(
-                self.evaluator, obs, est, self.config.hidden_samples, self._hidden_log
-            )[0]
-        )
+        ll = float(self.score(obs, est)[0])
         quality = track_quality(obs.foreground_count, parts.model_area_px, parts.xor_px)
         return FrameEstimate(
             state=est,
@@ -602,6 +598,30 @@ class Tracker:
             inverse.reshape(-1)
         ]
 
+    def score(self, obs, states, *, evaluator=None, hidden_log=None) -> np.ndarray:
+        """log p(z | x) of ``states`` (N, 26) or (26,) as the searches weigh them: the
+        configuration's hidden-sample policy, no temporal prior. Returns (N,).
+
+        ``evaluator`` defaults to the search likelihood's, ``hidden_log`` to this
+        frame's constant for hidden samples (``_hidden_sample_log``)."""
+        c = self.config
+        return _core.tracking_log_likelihood(
+            self.evaluator if evaluator is None else evaluator,
+            obs,
+            states,
+            self.hidden_samples,
+            self._hidden_log if hidden_log is None else hidden_log,
+            num_threads=c.threads,
+            hidden_blend=c.hidden_blend,
+        ).ravel()
+
+    def _hidden_sample_log(self, evaluator, obs, frame_index: int) -> float:
+        """What a hidden sample scores under "constant" and "blend": a random
+        sample's mean log p_k on this frame (seeded by the frame); 0 otherwise."""
+        if self.hidden_samples not in ("constant", "blend"):
+            return 0.0
+        return _core.clutter_edge_log(evaluator, obs, 4096, frame_index)
+
     def _run(
         self,
         obs,
@@ -629,8 +649,9 @@ class Tracker:
             max_iter_continuous=max_iter,
             adaptive=c.adaptive_coefficients,
             num_threads=c.threads,
-            hidden=c.hidden_samples,
+            hidden=self.hidden_samples,
             hidden_sample_log=self._hidden_log if hidden_log is None else hidden_log,
+            hidden_blend=c.hidden_blend,
             prior_sigma=c.prior_sigma(),
             stop_at_shrink=c.finger_stop_at_shrink and list(free) == FINGERS,
         )
@@ -728,14 +749,7 @@ class Tracker:
             states[:, 3:6] += t[:, None] * d[3:6]
             states[:, 6:] += np.radians(t[:, None] * d[6:])
             states = clip_to_limits(states)
-            ll = _core.tracking_log_likelihood(
-                self.evaluator,
-                obs,
-                states,
-                c.hidden_samples,
-                self._hidden_log,
-                num_threads=c.threads,
-            )
+            ll = self.score(obs, states)
             j = int(np.argmax(ll))
             if ll[j] > log_w[b]:
                 particles[b], log_w[b] = states[j], ll[j]
@@ -764,12 +778,8 @@ class Tracker:
         if band_px > 0:
             band = self._band(self.projector.silhouette(est), band_px)
             obs = obs.with_foreground(obs.foreground & band)
-        hidden_log = (
-            _core.clutter_edge_log(evaluator, obs, 4096, self._frames_seen - 1)
-            if c.hidden_samples == "constant"
-            else 0.0
-        )
-        best = _core.tracking_log_likelihood(evaluator, obs, est, c.hidden_samples, hidden_log)[0]
+        hidden_log = self._hidden_sample_log(evaluator, obs, self._frames_seen - 1)
+        best = self.score(obs, est, evaluator=evaluator, hidden_log=hidden_log)[0]
         nfev = 1
         finger_steps = np.full(4, np.radians(c.polish_step_finger_deg))
         blocks = [(GLOBAL, self._global_steps(), True)]  # (free, steps, has a rotation)
@@ -810,7 +820,5 @@ class Tracker:
         x += self.rng.standard_normal(x.shape) * sigma
         x = clip_to_limits(x)
         self.particles = x
-        self.log_weights = _core.tracking_log_likelihood(
-            self.evaluator, obs, x, c.hidden_samples, self._hidden_log, num_threads=c.threads
-        )
+        self.log_weights = self.score(obs, x)
         return n

@@ -772,18 +772,18 @@ def test_evaluator(x, cfg, data):
     f = call("HandEvaluator.objective", ev.objective, obs, x)
     if f is not None:
         assert not np.any(np.isnan(f))
+    # Wild arguments in every position; then a real policy with a wild weight.
     hidden = data.draw(st.one_of(st.floats(-10, 10), WILD_FLOATS))
-    t = call(
-        "tracking_log_likelihood",
-        _core.tracking_log_likelihood,
-        ev,
-        obs,
-        x,
-        hidden,
-        data.draw(st.integers(-1, 2)),
-    )
-    if t is not None:
-        assert not np.any(np.isnan(t))
+    blend = {"hidden_blend": data.draw(st.one_of(st.floats(0, 1), WILD_FLOATS))}
+    for args, kwargs in (
+        ((hidden, data.draw(st.integers(-1, 2))), {}),
+        (("blend", data.draw(st.one_of(st.floats(-5, 5), WILD_FLOATS))), blend),
+    ):
+        t = call(
+            "tracking_log_likelihood", _core.tracking_log_likelihood, ev, obs, x, *args, **kwargs
+        )
+        if t is not None:
+            assert not np.any(np.isnan(t))
     c = call(
         "clutter_edge_log",
         _core.clutter_edge_log,

@@ -243,6 +243,42 @@ def test_fitted_pose_beats_clearly_wrong_poses_on_interhand(shared_data):
 # ---- bad input ----
 
 
+def test_hidden_sample_policies_credit_what_tracker_hpp_says(rendered):
+    """tracking_log_likelihood adds, per hidden sample, edge_weight times: nothing
+    ('drop'), hidden_sample_log ('constant'), the visible samples' mean log p_k
+    ('mean'), or b x that mean + (1 - b) x hidden_sample_log ('blend'), re-derived
+    here from the evaluator's parts."""
+    _, proj, _, frames = rendered
+    ev = _core.HandEvaluator(proj, _core.LikelihoodConfig(edge_weight=0.7))
+    x, obs = frames[1]
+    rng = np.random.default_rng(11)
+    states = np.tile(x, (6, 1))
+    states[:, 6:] += rng.normal(0, 0.4, (6, 20))
+    states = np.clip(states, ht.DOF_LOWER, ht.DOF_UPPER)
+    parts = [ev.parts(obs, s) for s in states]
+    base = np.array([p.log_likelihood for p in parts])
+    hidden = np.array([proj.config.num_samples - p.visible_samples for p in parts])
+    mean = np.array([p.edge_log / p.visible_samples for p in parts])
+    assert np.all(hidden > 0) and np.unique(hidden).size > 1  # the credit differs by state
+    h = -0.8  # a constant unlike any mean
+
+    def score(policy, **kw):
+        return _core.tracking_log_likelihood(ev, obs, states, policy, h, **kw)
+
+    np.testing.assert_array_equal(score("drop"), base)
+    np.testing.assert_allclose(score("constant"), base + 0.7 * h * hidden, rtol=1e-12)
+    np.testing.assert_allclose(score("mean"), base + 0.7 * mean * hidden, rtol=1e-12)
+    for b in (0.0, 0.25, 0.5, 1.0):
+        want = base + 0.7 * (b * mean + (1 - b) * h) * hidden
+        np.testing.assert_allclose(score("blend", hidden_blend=b), want, rtol=1e-12)
+    np.testing.assert_array_equal(score("blend", hidden_blend=1.0), score("mean"))
+    for bad in (-0.1, 1.5, np.nan):
+        with pytest.raises(ValueError, match="hidden_blend"):
+            score("blend", hidden_blend=bad)
+    with pytest.raises(ValueError, match="hidden"):
+        score("median")
+
+
 def test_bad_input_raises_value_error_naming_the_argument(rendered):
     _, proj, ev, frames = rendered
     x, obs = frames[0]

@@ -218,6 +218,8 @@ def test_silhouette_row_step_reaches_the_search_not_the_masks(sequence, feasible
         ('{"likelihood": {"sigma_e_px": -1}}', "sigma_e"),
         ('{"likelihood": {"nope": 1}}', "nope"),
         ('{"feasible_dip_coupling": -0.5}', "feasible_dip_coupling"),
+        ('{"hidden_samples": "median"}', "hidden_samples"),
+        ('{"hidden_samples": "blend", "hidden_blend": 1.5}', "hidden_blend"),
     ],
 )
 def test_config_from_file_errors(tmp_path, text, needle):
@@ -588,7 +590,6 @@ def test_line_search_moves_the_best_particles_along_the_line(sequence, feasible)
     ERROR_DIRECTIONS[0] (farther, fingers straighter) and move to the best point where it
     scores better; three steps back from a particle put three steps out is the truth.
     Particles beyond the best line_particles, and those with no better point, stay."""
-    from handtrack import _core
     from handtrack.io import read_json
     from handtrack.tracker import ERROR_DIRECTIONS, Tracker
 
@@ -610,9 +611,7 @@ def test_line_search_moves_the_best_particles_along_the_line(sequence, feasible)
         return np.clip(out, ht.DOF_LOWER, ht.DOF_UPPER)
 
     def score(states):
-        return _core.tracking_log_likelihood(
-            tracker.evaluator, obs, states, config.hidden_samples, tracker._hidden_log
-        ).ravel()
+        return tracker.score(obs, states)
 
     out = along(truth, 30.0)
     steps = [-40, -30, -20, -10, 10, 20, 30, 40]
@@ -1178,6 +1177,44 @@ def test_clutter_reference_foreground_keeps_a_clutter_track_on_the_plain_search(
             assert a.observe(frame).reference_area_px == 0.0  # the foreground's |F|
             ea, eb = a.step(frame), b.step(frame)
             assert np.array_equal(ea.state, eb.state) and ea.nfev == eb.nfev
+
+
+def test_clutter_hidden_samples_keeps_a_clutter_track_on_its_own_policy(
+    sequence, clean_sequence, feasible
+):
+    """The shipped pairing "hidden_samples": "blend" with "clutter_hidden_samples":
+    "mean": a clutter-heavy track (the ``sequence`` fixture) tracks exactly as with
+    "mean" throughout, frame for frame; a clean one scores hidden samples by the blend,
+    and so does a clutter track without the clutter policy (both differ from "mean")."""
+    import cv2
+    from handtrack.tracker import Tracker
+
+    light = {"finger_simplices": 6, "global_simplices": 3, "max_iter_discrete": 5}
+    light |= {"max_iter_continuous": 5, "max_iter_global": 5, "threads": 1}
+    light |= {"clutter_likelihood": {"edge_inset_px": 0.0}, "clutter_reference": "foreground"}
+    configs = {
+        "paired": TrackerConfig(**light, hidden_samples="blend", clutter_hidden_samples="mean"),
+        "blend": TrackerConfig(**light, hidden_samples="blend"),
+        "mean": TrackerConfig(**light),
+    }
+    for seq, clutter in ((sequence, True), (clean_sequence, False)):
+        cam, gt, model, paths = load_sequence(seq)
+        frames = [cv2.imread(str(f)) for f in paths[:4]]
+        trackers = {k: Tracker(model, cam, c, feasible, seed=1) for k, c in configs.items()}
+        for t in trackers.values():
+            t.initialise(frames[0], np.asarray(gt["frames"][0]["state"]))
+            assert t.clutter_active is clutter
+        policy = "mean" if clutter else "blend"
+        assert trackers["paired"].hidden_samples == policy
+        assert trackers["blend"].hidden_samples == "blend"
+        same = {"paired": True, "blend": True}
+        for frame in frames[1:]:
+            ref = trackers["mean"].step(frame).state
+            for k in same:
+                same[k] &= bool(np.array_equal(trackers[k].step(frame).state, ref))
+        assert same == {"paired": clutter, "blend": False}, same
+    with pytest.raises(ValueError, match="clutter_hidden_samples"):
+        TrackerConfig(clutter_hidden_samples="median")
 
 
 def test_skin_static_foreground_drops_the_clutter_frame_0_showed(sequence, feasible):

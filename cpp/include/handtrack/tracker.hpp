@@ -24,15 +24,20 @@ namespace handtrack {
 //   kMean:     each hidden sample scores the mean log p_k of the visible
 //              ones, i.e. the edge term is K times the mean over visible
 //              samples: a match quality that no longer grows with the
-//              amount of outline shown.
+//              amount of outline shown;
+//   kBlend:    hidden_blend x the mean + (1 - hidden_blend) x
+//              hidden_sample_log. Under kMean a pose that hides its badly
+//              fitting outline loses nothing by hiding it; under kConstant
+//              hiding costs, and open hands win. The blend charges half.
 //
 // Temporal prior (beyond the paper; off when prior_sigma is empty): a
 // Gaussian around each search's start state, sigma per DOF (rad, mm); <= 0
 // or inf leaves that DOF free.
 struct ScoreOptions {
-  enum class Hidden { kDrop, kConstant, kMean };
+  enum class Hidden { kDrop, kConstant, kMean, kBlend };
   Hidden hidden = Hidden::kMean;
-  double hidden_sample_log = 0.0;  // kConstant only
+  double hidden_sample_log = 0.0;  // kConstant and kBlend
+  double hidden_blend = 0.5;       // kBlend only: the mean's weight, in [0, 1]
   Eigen::VectorXd prior_sigma;     // (26,) or empty
 };
 
