@@ -79,8 +79,11 @@ def variant(projector, base: TrackerConfig, **fields):
     return _core.HandEvaluator(projector, config.likelihood_config())
 
 
-def scan(evaluator, obs, states: np.ndarray, hidden: str) -> np.ndarray:
-    return _core.tracking_log_likelihood(evaluator, obs, states, hidden, 0.0).ravel()
+def scan(tracker, evaluator, obs, states: np.ndarray) -> np.ndarray:
+    """Tracking log-likelihoods of states under ``evaluator``, hidden samples scored by the
+    tracker's policy (with this frame's constant where the policy needs one)."""
+    hidden_log = tracker._hidden_sample_log(evaluator, obs, 0)
+    return tracker.score(obs, states, evaluator=evaluator, hidden_log=hidden_log)
 
 
 def main() -> None:
@@ -125,7 +128,6 @@ def main() -> None:
             d: variant(projector, base, edge_inset_px=d, silhouette_weight=0.0) for d in a.insets
         }
         silhouette = variant(projector, base, edge_weight=0.0)
-        hidden = base.hidden_samples
         for t in range(a.every // 2, len(paths), a.every):
             frame = cv2.imread(str(paths[t]))
             truth = np.clip(np.asarray(gt["frames"][t]["state"]), ht.DOF_LOWER, ht.DOF_UPPER)
@@ -138,10 +140,10 @@ def main() -> None:
             bent = np.clip(bent, ht.DOF_LOWER, ht.DOF_UPPER)
             offsets += outer_edge_offsets(tr, obs, truth, base.likelihood_config().search_px)
             for d in a.insets:
-                depth[d].append(DEPTH_MM[np.argmax(scan(full[d], obs, moved, hidden))])
-                flex[d].append(FLEX_DEG[np.argmax(scan(full[d], obs, bent, hidden))])
-                edge_depth[d].append(DEPTH_MM[np.argmax(scan(edge[d], obs, moved, hidden))])
-            sil_depth.append(DEPTH_MM[np.argmax(scan(silhouette, obs, moved, hidden))])
+                depth[d].append(DEPTH_MM[np.argmax(scan(tr, full[d], obs, moved))])
+                flex[d].append(FLEX_DEG[np.argmax(scan(tr, full[d], obs, bent))])
+                edge_depth[d].append(DEPTH_MM[np.argmax(scan(tr, edge[d], obs, moved))])
+            sil_depth.append(DEPTH_MM[np.argmax(scan(tr, silhouette, obs, moved))])
     o = np.asarray(offsets)
     near = o[np.abs(o) <= 3]
     hist = {int(k): int((o == k).sum()) for k in range(-3, 4)}

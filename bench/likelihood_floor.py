@@ -144,7 +144,8 @@ def main() -> None:
 
     def observation_model(c):
         fields = (c.likelihood, c.cues, c.num_samples, c.circle_points, c.circle_tolerance_px)
-        return json.dumps([fields, c.hidden_samples, c.foreground], sort_keys=True)
+        hidden = (c.hidden_samples, c.hidden_blend, c.clutter_hidden_samples)
+        return json.dumps([fields, hidden, c.foreground], sort_keys=True)
 
     if len({observation_model(c) for c in configs.values()}) > 1:
         ap.error("--config files must share the observation model (one floor for all)")
