@@ -599,8 +599,9 @@ class Tracker:
         ]
 
     def score(self, obs, states, *, evaluator=None, hidden_log=None) -> np.ndarray:
-        """log p(z | x) of ``states`` (N, 26) or (26,) as the searches weigh them: the
-        configuration's hidden-sample policy, no temporal prior. Returns (N,).
+        """log p(z | x) of ``states`` (N, 26) or (26,) as the searches weigh them: this
+        track's hidden-sample policy (``hidden_samples``, or ``clutter_hidden_samples`` on
+        a clutter-heavy track), no temporal prior. Returns (N,).
 
         ``evaluator`` defaults to the search likelihood's, ``hidden_log`` to this
         frame's constant for hidden samples (``_hidden_sample_log``)."""
