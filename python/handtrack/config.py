@@ -210,8 +210,8 @@ class TrackerConfig:
     # paper (which favours poses that show more outline). Over 50 tracks (BENCHMARKS.md,
     # Tracker, sessions 33-34), fast.json with "mean" 3.43-3.46 px, "constant" 4.20,
     # "blend" 3.17-3.33 (three random draws; hidden_blend 0.25: 3.27, 0.75: 3.41).
-    # "blend" in every shipped configuration but realtime; the default stays "mean"
-    # (the paper's schedule was not tracked with "blend").
+    # "blend" in every shipped configuration; the default stays "mean" (the paper's
+    # schedule was not tracked with "blend").
     hidden_samples: str = "mean"
     hidden_blend: float = 0.5  # "blend": the visible mean's weight, in [0, 1]
     # The policy on a track whose frame 0 fails polish_min_precision (clutter_likelihood
