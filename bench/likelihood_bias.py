@@ -82,7 +82,7 @@ def variant(projector, base: TrackerConfig, **fields):
 def scan(tracker, evaluator, obs, states: np.ndarray) -> np.ndarray:
     """Tracking log-likelihoods of states under ``evaluator``, hidden samples scored by the
     tracker's policy (with this frame's constant where the policy needs one)."""
-    hidden_log = tracker._hidden_sample_log(evaluator, obs, 0)
+    hidden_log = tracker.hidden_sample_log(evaluator, obs, 0)
     return tracker.score(obs, states, evaluator=evaluator, hidden_log=hidden_log)
 
 

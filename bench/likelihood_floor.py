@@ -73,7 +73,7 @@ def keypoint_px(model, camera, state: np.ndarray, truth_px: np.ndarray) -> float
 
 def log_likelihood(tracker: Tracker, obs, state: np.ndarray) -> float:
     """The tracker's weight of a state, as its searches score it (no prior)."""
-    hidden_log = tracker._hidden_sample_log(tracker.evaluator, obs, 0)
+    hidden_log = tracker.hidden_sample_log(tracker.evaluator, obs, 0)
     return float(tracker.score(obs, state, hidden_log=hidden_log)[0])
 
 

@@ -19,6 +19,8 @@ from . import _core
 TRACKER_LIKELIHOOD_DEFAULTS = {"orientation_gating": True}
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"  # the shipped configurations
+# How hidden edge samples may score (TrackerConfig.hidden_samples, tracker.hpp).
+HIDDEN_SAMPLE_POLICIES = ("mean", "constant", "blend", "drop")
 
 
 def dof_scales(rot_deg, trans_mm, depth_mm, finger_deg=None) -> np.ndarray:
@@ -346,12 +348,12 @@ class TrackerConfig:
             "'foreground' or 'estimate'",
         )
         check(
-            self.hidden_samples in ("mean", "constant", "blend", "drop"),
+            self.hidden_samples in HIDDEN_SAMPLE_POLICIES,
             "hidden_samples",
             "'mean', 'constant', 'blend' or 'drop'",
         )
         check(
-            self.clutter_hidden_samples in ("", "mean", "constant", "blend", "drop"),
+            self.clutter_hidden_samples in ("", *HIDDEN_SAMPLE_POLICIES),
             "clutter_hidden_samples",
             "'' (as hidden_samples), 'mean', 'constant', 'blend' or 'drop'",
         )

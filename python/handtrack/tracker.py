@@ -391,7 +391,7 @@ class Tracker:
 
     def _step(self, frame: np.ndarray) -> FrameEstimate:
         obs = self.observe(frame)
-        self._hidden_log = self._hidden_sample_log(self.evaluator, obs, self._frames_seen)
+        self._hidden_log = self.hidden_sample_log(self.evaluator, obs, self._frames_seen)
         self._frames_seen += 1
         if self.config.predict_velocity and len(self.history) >= 2:
             self._predict()
@@ -604,7 +604,7 @@ class Tracker:
         a clutter-heavy track), no temporal prior. Returns (N,).
 
         ``evaluator`` defaults to the search likelihood's, ``hidden_log`` to this
-        frame's constant for hidden samples (``_hidden_sample_log``)."""
+        frame's constant for hidden samples (``hidden_sample_log``)."""
         c = self.config
         return _core.tracking_log_likelihood(
             self.evaluator if evaluator is None else evaluator,
@@ -616,7 +616,7 @@ class Tracker:
             hidden_blend=c.hidden_blend,
         ).ravel()
 
-    def _hidden_sample_log(self, evaluator, obs, frame_index: int) -> float:
+    def hidden_sample_log(self, evaluator, obs, frame_index: int) -> float:
         """What a hidden sample scores under "constant" and "blend": a random
         sample's mean log p_k on this frame (seeded by the frame); 0 otherwise."""
         if self.hidden_samples not in ("constant", "blend"):
@@ -779,7 +779,7 @@ class Tracker:
         if band_px > 0:
             band = self._band(self.projector.silhouette(est), band_px)
             obs = obs.with_foreground(obs.foreground & band)
-        hidden_log = self._hidden_sample_log(evaluator, obs, self._frames_seen - 1)
+        hidden_log = self.hidden_sample_log(evaluator, obs, self._frames_seen - 1)
         best = self.score(obs, est, evaluator=evaluator, hidden_log=hidden_log)[0]
         nfev = 1
         finger_steps = np.full(4, np.radians(c.polish_step_finger_deg))
